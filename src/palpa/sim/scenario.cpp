@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include <fmt/format.h>
-#include <yaml-cpp/yaml.h>
+#include "palpa/io/yaml_section.hpp"
 
 namespace palpa::sim {
 namespace {
@@ -17,142 +17,13 @@ constexpr double inf = std::numeric_limits<double>::infinity();
 // Hz).
 constexpr double db_per_cm_mhz_to_db_per_m_hz = 1e-4;
 
+using io::show;
+using Section = io::YamlSection;
+
 [[noreturn]] void fail(const std::string& source, const std::string& key, const std::string& value,
                        const std::string& allowed) {
-  throw ScenarioError(fmt::format("{}: key '{}' = {}: expected {}", source, key, value, allowed));
+  io::config_fail(source, key, value, allowed);
 }
-
-std::string show(const YAML::Node& n) {
-  if (n.IsScalar()) {
-    return n.Scalar();
-  }
-  YAML::Emitter e;
-  e << YAML::Flow << n;
-  return e.c_str();
-}
-
-/// One YAML mapping with its dotted key prefix; rejects unknown keys.
-class Section {
-public:
-  Section(const YAML::Node& node, std::string source, std::string prefix,
-          std::initializer_list<const char*> keys)
-      : node_(node), source_(std::move(source)), prefix_(std::move(prefix)) {
-    if (!node_ || node_.IsNull()) {
-      return;
-    }
-    if (!node_.IsMap()) {
-      fail(source_, prefix_, show(node_), "a mapping");
-    }
-    for (const auto& kv : node_) {
-      const auto name = kv.first.as<std::string>();
-      bool known = false;
-      std::string list;
-      for (const char* k : keys) {
-        known = known || name == k;
-        list += (list.empty() ? "" : ", ") + std::string(k);
-      }
-      if (!known) {
-        fail(source_, key(name), show(kv.second), "one of the keys: " + list);
-      }
-    }
-  }
-
-  [[nodiscard]] std::string key(const std::string& name) const {
-    return prefix_.empty() ? name : prefix_ + "." + name;
-  }
-  [[nodiscard]] YAML::Node child(const char* name) const {
-    // Const access: a non-const operator[] would insert the key as null.
-    const YAML::Node& n = node_;
-    return n && n.IsMap() ? n[name] : YAML::Node(YAML::NodeType::Undefined);
-  }
-  [[nodiscard]] const std::string& source() const { return source_; }
-
-  /// A real in [lo, hi] (or (lo, hi] if lo_open); keeps `out` if absent.
-  void real(const char* name, double& out, double lo, double hi, bool lo_open = false) const {
-    const YAML::Node n = child(name);
-    if (!n) {
-      return;
-    }
-    const std::string allowed = fmt::format("a number in {}{}, {}]", lo_open ? "(" : "[", lo, hi);
-    double v = 0.0;
-    try {
-      v = n.as<double>();
-    } catch (const YAML::Exception&) {
-      fail(source_, key(name), show(n), allowed);
-    }
-    if (!std::isfinite(v) || v > hi || v < lo || (lo_open && v == lo)) {
-      fail(source_, key(name), show(n), allowed);
-    }
-    out = v;
-  }
-  void integer(const char* name, int& out, int lo, int hi) const {
-    const YAML::Node n = child(name);
-    if (!n) {
-      return;
-    }
-    const std::string allowed = fmt::format("an integer in [{}, {}]", lo, hi);
-    long long v = 0;
-    try {
-      v = n.as<long long>();
-    } catch (const YAML::Exception&) {
-      fail(source_, key(name), show(n), allowed);
-    }
-    if (v < lo || v > hi) {
-      fail(source_, key(name), show(n), allowed);
-    }
-    out = static_cast<int>(v);
-  }
-  void seed(const char* name, std::uint64_t& out) const {
-    const YAML::Node n = child(name);
-    if (!n) {
-      return;
-    }
-    try {
-      out = n.as<std::uint64_t>();
-    } catch (const YAML::Exception&) {
-      fail(source_, key(name), show(n), "a non-negative integer");
-    }
-  }
-  void boolean(const char* name, bool& out) const {
-    const YAML::Node n = child(name);
-    if (!n) {
-      return;
-    }
-    try {
-      out = n.as<bool>();
-    } catch (const YAML::Exception&) {
-      fail(source_, key(name), show(n), "true or false");
-    }
-  }
-  void vec3(const char* name, Eigen::Vector3d& out, double lo, double hi, bool lo_open) const {
-    const YAML::Node n = child(name);
-    if (!n) {
-      return;
-    }
-    const std::string allowed = fmt::format("a list of 3 numbers in {}{}, {}]", lo_open ? "(" : "[", lo, hi);
-    if (!n.IsSequence() || n.size() != 3) {
-      fail(source_, key(name), show(n), allowed);
-    }
-    Eigen::Vector3d v;
-    for (std::size_t i = 0; i < 3; ++i) {
-      try {
-        v[static_cast<Eigen::Index>(i)] = n[i].as<double>();
-      } catch (const YAML::Exception&) {
-        fail(source_, key(name), show(n), allowed);
-      }
-      const double x = v[static_cast<Eigen::Index>(i)];
-      if (!std::isfinite(x) || x > hi || x < lo || (lo_open && x == lo)) {
-        fail(source_, key(name), show(n), allowed);
-      }
-    }
-    out = v;
-  }
-
-private:
-  YAML::Node node_;
-  std::string source_;
-  std::string prefix_;
-};
 
 void read_phantom(const Section& top, Phantom& p) {
   const Section s(top.child("phantom"), top.source(), "phantom",
@@ -246,15 +117,13 @@ void validate(const Scenario& s, const std::string& source) {
   }
 }
 
-Scenario parse_scenario(const std::string& yaml_text, const std::string& source) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw ScenarioError(fmt::format("{}: not valid YAML: {}", source, e.what()));
-  }
+Scenario parse_scenario(const std::string& yaml_text, const std::string& source,
+                        const std::vector<std::string>& other_sections) {
+  const YAML::Node root = io::load_yaml(yaml_text, source);
   Scenario s;
-  const Section top(root, source, "", {"phantom", "probe", "pose", "fem", "rf", "palpation"});
+  std::vector<std::string> keys = {"phantom", "probe", "pose", "fem", "rf", "palpation"};
+  keys.insert(keys.end(), other_sections.begin(), other_sections.end());
+  const Section top(root, source, "", keys);
   read_phantom(top, s.phantom);
 
   const Section pr(top.child("probe"), source, "probe",
@@ -312,14 +181,8 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source)
   return s;
 }
 
-Scenario load_scenario(const std::filesystem::path& file) {
-  std::ifstream in(file);
-  if (!in) {
-    throw ScenarioError(fmt::format("{}: cannot open the scenario file", file.string()));
-  }
-  std::stringstream buf;
-  buf << in.rdbuf();
-  return parse_scenario(buf.str(), file.string());
+Scenario load_scenario(const std::filesystem::path& file, const std::vector<std::string>& other_sections) {
+  return parse_scenario(io::read_text_file(file, "scenario file"), file.string(), other_sections);
 }
 
 } // namespace palpa::sim

@@ -27,6 +27,9 @@
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <vector>
+
+#include "palpa/io/yaml_section.hpp"
 
 #include "palpa/sim/params.hpp"
 #include "palpa/sim/phantom.hpp"
@@ -42,15 +45,17 @@ struct Scenario {
   PalpationParams palpation{};
 };
 
-class ScenarioError : public std::runtime_error {
-public:
-  using std::runtime_error::runtime_error;
-};
+/// A bad scenario file (the configuration error of every YAML reader).
+using ScenarioError = io::ConfigError;
 
-/// Reads and checks a scenario file. Throws ScenarioError.
-[[nodiscard]] Scenario load_scenario(const std::filesystem::path& file);
+/// Reads and checks a scenario file. Throws ScenarioError. Top-level keys in
+/// `other_sections` are allowed and left to another reader (the session's
+/// sections, runtime/session_config.hpp); any other unknown key is an error.
+[[nodiscard]] Scenario load_scenario(const std::filesystem::path& file,
+                                     const std::vector<std::string>& other_sections = {});
 /// Parses and checks YAML text; `source` names it in error messages.
-[[nodiscard]] Scenario parse_scenario(const std::string& yaml_text, const std::string& source);
+[[nodiscard]] Scenario parse_scenario(const std::string& yaml_text, const std::string& source,
+                                      const std::vector<std::string>& other_sections = {});
 /// Cross-checks of a scenario built in code (the loader calls it too):
 /// inclusions inside the phantom, frame rate under the physical bound.
 /// Throws ScenarioError naming `source` and the key.
