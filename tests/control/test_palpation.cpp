@@ -1,6 +1,7 @@
 // Eq. (1) and Eq. (2): closed forms, derivative, and closed-loop decay
 // against a linear spring whose stiffness differs from the estimate K.
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include <gtest/gtest.h>
@@ -174,4 +175,24 @@ TEST(PalpationParams, RejectsOutOfRangeValuesNamingTheKey) {
   EXPECT_NE(message([](PalpationParams& p) { p.oscillation_delay_s = 0.5; }).find("oscillation_delay_s"),
             std::string::npos);
   EXPECT_EQ(message([](PalpationParams&) {}), "accepted");
+}
+
+TEST(ForceTask, SetContactStiffnessEqualsATaskBuiltWithThatStiffness) {
+  PalpationParams p = params();
+  ForceTask task(p);
+  for (double K : {150.0, 1234.5, 9000.0}) {
+    ASSERT_TRUE(task.set_contact_stiffness(K));
+    PalpationParams q = p;
+    q.contact_stiffness_N_per_m = K;
+    const ForceTask fresh(q); // L_f⁺ by SVD
+    EXPECT_LT((task.L_f() - fresh.L_f()).norm(), 1e-12);
+    EXPECT_LT((task.L_f_pinv() - fresh.L_f_pinv()).norm(), 1e-15);
+    EXPECT_LT((task.P_f() - fresh.P_f()).norm(), 1e-15);
+    const ForceSetpoint sp{6.0, 1.0};
+    EXPECT_LT((task.velocity(4.5, sp) - fresh.velocity(4.5, sp)).norm(), 1e-15);
+  }
+  for (double bad : {0.0, -5.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    EXPECT_FALSE(task.set_contact_stiffness(bad));
+    EXPECT_DOUBLE_EQ(task.L_f()(1), 9000.0); // unchanged
+  }
 }

@@ -228,3 +228,41 @@ TEST(RobotKinematics, BadUrdfsGiveErrorsNamingTheProblem) {
       <joint name="j1" type="floating"><parent link="base_link"/><child link="flange"/></joint></robot>)"),
                "only fixed, revolute");
 }
+
+TEST(InverseKinematics, ReachesPosesOfRandomConfigurationsFromNearbySeeds) {
+  std::mt19937 rng(53);
+  std::normal_distribution<double> jitter(0.0, 0.15);
+  for (const char* file : {"viper_s850.urdf", "ur5e.urdf"}) {
+    auto kin = RobotKinematics::load_urdf(kRobots / file);
+    int converged = 0;
+    for (int i = 0; i < 50; ++i) {
+      const JointVector q_true = random_q(rng, *kin);
+      const geometry::Matrix4 target = kin->forward(q_true);
+      JointVector seed = q_true;
+      for (int j = 0; j < seed.size(); ++j) {
+        seed(j) += jitter(rng);
+      }
+      const auto r = kinematics::inverse_kinematics(*kin, target, seed);
+      if (r.converged) {
+        ++converged;
+        // The solution really reaches the target (not only by its own error measure).
+        EXPECT_LT((kin->forward(r.q) - target).norm(), 1e-8) << file;
+        for (int j = 0; j < r.q.size(); ++j) {
+          EXPECT_GE(r.q(j), kin->limits()[static_cast<std::size_t>(j)].lower_rad);
+          EXPECT_LE(r.q(j), kin->limits()[static_cast<std::size_t>(j)].upper_rad);
+        }
+      }
+    }
+    // Seeds 0.15 rad from a solution: all but configurations near a
+    // singularity or a joint limit converge.
+    EXPECT_GE(converged, 45) << file;
+  }
+}
+
+TEST(InverseKinematics, ReportsAnUnreachableTarget) {
+  auto kin = RobotKinematics::load_urdf(kRobots / "viper_s850.urdf");
+  const geometry::Matrix4 far = geometry::make_pose(geometry::Matrix3::Identity(), geometry::Vector3(3.0, 0.0, 0.5));
+  const auto r = kinematics::inverse_kinematics(*kin, far, JointVector::Zero(6), 100);
+  EXPECT_FALSE(r.converged);
+  EXPECT_GT(r.position_error_m, 1.0);
+}

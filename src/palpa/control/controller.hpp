@@ -67,6 +67,8 @@ public:
   void start_teleoperation(const geometry::Matrix4& b_M_h, const geometry::Matrix4& br_M_cp) noexcept;
   void stop_teleoperation() noexcept;
   void disengage() noexcept;
+  /// Replaces K of Eq. (2) (ForceTask::set_contact_stiffness). Real-time safe.
+  bool set_contact_stiffness(double K_N_per_m) noexcept { return force_.set_contact_stiffness(K_N_per_m); }
 
   [[nodiscard]] bool engaged() const noexcept { return engaged_; }
   [[nodiscard]] bool teleoperation_active() const noexcept { return teleop_; }

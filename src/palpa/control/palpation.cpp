@@ -62,6 +62,19 @@ ForceTask::ForceTask(const PalpationParams& p) : p_(p) {
   P_f_ = Eigen::Matrix<double, 6, 6>::Identity() - L_f_pinv_ * L_f_; // P_f = I₆ − L_f⁺ L_f
 }
 
+bool ForceTask::set_contact_stiffness(double K_N_per_m) noexcept {
+  if (!(std::isfinite(K_N_per_m) && K_N_per_m > 0.0)) {
+    return false;
+  }
+  // L_f has one non-zero entry, so its pseudo-inverse is exact in closed form
+  // (L_f⁺ = e_y / K) and P_f = I₆ − e_y e_yᵀ does not depend on K; the
+  // constructor's SVD gives the same (tests/control).
+  p_.contact_stiffness_N_per_m = K_N_per_m;
+  L_f_(1) = K_N_per_m;
+  L_f_pinv_(1) = 1.0 / K_N_per_m;
+  return true;
+}
+
 Vector6 ForceTask::velocity(double s_f_N, const ForceSetpoint& desired) const noexcept {
   const double e_f = s_f_N - desired.f_N; // e_f = s_f − s_f*
   double rate = -p_.lambda_f_per_s * e_f; // ė_f* = −λ_f e_f

@@ -68,6 +68,9 @@ public:
   /// Eq. (2): v_f = L_f⁺ ė_f*, with e_f = s_f − s_f* and
   /// ė_f* = −λ_f e_f (+ ṡ_f* when feed_forward is on). Real-time safe.
   [[nodiscard]] Vector6 velocity(double s_f_N, const ForceSetpoint& desired) const noexcept;
+  /// Replaces K in L_f (an online estimate, stiffness_estimator.hpp).
+  /// Real-time safe; returns false and keeps K unless K is finite and > 0.
+  bool set_contact_stiffness(double K_N_per_m) noexcept;
 
   [[nodiscard]] const PalpationParams& params() const noexcept { return p_; }
 

@@ -212,4 +212,39 @@ JointVelocityResult RobotKinematics::joint_velocities(const JointVector& q, cons
   return r;
 }
 
+InverseKinematicsResult inverse_kinematics(RobotKinematics& kin, const geometry::Matrix4& b_M_e_target,
+                                           const JointVector& seed, int max_iterations, double tol_m,
+                                           double tol_rad) {
+  InverseKinematicsResult r;
+  r.q = seed;
+  // Light damping: far from singularities a plain Newton step; near one, a
+  // bounded step (the iteration then converges linearly, not quadratically).
+  const DampedLeastSquaresParams dls{0.01, 0.01};
+  Jacobian J(6, kin.dof());
+  JointVector dq(kin.dof());
+  for (r.iterations = 0; r.iterations <= max_iterations; ++r.iterations) {
+    const geometry::Matrix4 b_M_e = kin.forward(r.q);
+    geometry::Vector6 e;
+    e.head<3>() = geometry::translation(b_M_e_target) - geometry::translation(b_M_e);
+    e.tail<3>() = geometry::theta_u(geometry::rotation(b_M_e_target) * geometry::rotation(b_M_e).transpose());
+    r.position_error_m = e.head<3>().norm();
+    r.rotation_error_rad = e.tail<3>().norm();
+    if (r.position_error_m < tol_m && r.rotation_error_rad < tol_rad) {
+      r.converged = true;
+      return r;
+    }
+    if (r.iterations == max_iterations) {
+      break;
+    }
+    kin.jacobian(r.q, J);
+    (void)damped_least_squares(J, e, dls, dq);
+    r.q += dq;
+    for (int i = 0; i < r.q.size(); ++i) {
+      const auto& l = kin.limits()[static_cast<std::size_t>(i)];
+      r.q(i) = std::clamp(r.q(i), l.lower_rad, l.upper_rad);
+    }
+  }
+  return r;
+}
+
 } // namespace palpa::kinematics

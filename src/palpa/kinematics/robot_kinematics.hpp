@@ -92,6 +92,27 @@ private:
   std::unique_ptr<Impl> impl_;
 };
 
+/// Result of inverse_kinematics().
+struct InverseKinematicsResult {
+  JointVector q;
+  bool converged = false;
+  double position_error_m = 0.0;
+  double rotation_error_rad = 0.0;
+  int iterations = 0;
+};
+
+/// Numerical inverse kinematics of the flange, for configure time (a start
+/// pose from a scenario): Newton steps q ← clamp(q + J⁺_λ e) on the pose
+/// error e = (b_t* − b_t, θu(b_R* b_Rᵀ)) in base axes, from `seed`, with the
+/// damped least-squares inverse above and the joint position limits. Stops
+/// when |position error| < tol_m and |rotation error| < tol_rad. Not
+/// real-time: iterates up to `max_iterations` times. Which of several
+/// solutions it finds depends on the seed: give one near the intended
+/// posture (elbow up, wrist not flipped).
+[[nodiscard]] InverseKinematicsResult inverse_kinematics(RobotKinematics& kin, const geometry::Matrix4& b_M_e_target,
+                                                         const JointVector& seed, int max_iterations = 500,
+                                                         double tol_m = 1e-9, double tol_rad = 1e-9);
+
 /// Step 3 alone: damped least-squares q̇ = J⁺_λ v. Real-time safe.
 JointVelocityResult damped_least_squares(const Jacobian& J, const geometry::Vector6& v,
                                          const DampedLeastSquaresParams& p, JointVector& qdot) noexcept;

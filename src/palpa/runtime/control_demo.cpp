@@ -19,25 +19,6 @@ namespace {
 // paper's "fast convergence (~0.5 s)" read as the 5 % settling time).
 constexpr double kConvergedFraction = 0.05;
 
-double raised_cosine(double t, double t0, double t1) noexcept {
-  if (t <= t0) {
-    return 0.0;
-  }
-  if (t >= t1) {
-    return 1.0;
-  }
-  return 0.5 * (1.0 - std::cos(std::numbers::pi * (t - t0) / (t1 - t0)));
-}
-
-Matrix4 handler_displacement(const std::vector<HandlerSegment>& script, double t) {
-  Matrix4 D = Matrix4::Identity();
-  for (const auto& s : script) {
-    const double a = raised_cosine(t, s.start_s, s.end_s);
-    D = D * geometry::make_pose(geometry::rotation_from_theta_u(a * s.rotation_tu_rad), a * s.translation_m);
-  }
-  return D;
-}
-
 Matrix4 probe_facing_down(const Vector3& p) {
   Matrix3 R; // x_cp = x_br, y_cp = −z_br (into the tissue), z_cp = y_br
   R << 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0;

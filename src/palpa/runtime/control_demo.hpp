@@ -19,15 +19,9 @@
 #include <vector>
 
 #include "palpa/control/controller.hpp"
+#include "palpa/runtime/handler_script.hpp"
 
 namespace palpa::runtime {
-
-struct HandlerSegment {
-  double start_s = 0.0;
-  double end_s = 0.0;
-  geometry::Vector3 translation_m = geometry::Vector3::Zero();   ///< in the handler frame
-  geometry::Vector3 rotation_tu_rad = geometry::Vector3::Zero(); ///< θu in the handler frame
-};
 
 struct ControlDemoParams {
   control::ControllerParams controller = default_controller();
