@@ -17,6 +17,7 @@
 #include "palpa/io/metaimage.hpp"
 #include "palpa/sim/contact.hpp"
 #include "palpa/sim/rf.hpp"
+#include "palpa/runtime/session_config.hpp"
 #include "palpa/sim/scenario.hpp"
 
 namespace palpa::apps {
@@ -43,7 +44,8 @@ void add_simulate_rf(CLI::App& app, CommandList& commands) {
       ->check(CLI::Range(1, 4096))
       ->capture_default_str();
   commands.add(sub, [opt] {
-    const sim::Scenario sc = sim::load_scenario(opt->scenario);
+    // A session scenario (scenarios/paper.yaml) also works: its session sections are skipped.
+    const sim::Scenario sc = sim::load_scenario(opt->scenario, runtime::session_sections());
     const std::filesystem::path dir(opt->out);
     std::error_code ec;
     std::filesystem::create_directories(dir, ec);

@@ -33,5 +33,6 @@ void add_control_demo(CLI::App& app, CommandList& commands);
 void add_calibrate(CLI::App& app, CommandList& commands);
 void add_elasto(CLI::App& app, CommandList& commands);
 void add_simulate_rf(CLI::App& app, CommandList& commands);
+void add_sim(CLI::App& app, CommandList& commands);
 
 } // namespace palpa::apps

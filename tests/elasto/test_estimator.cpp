@@ -256,10 +256,22 @@ TEST(Estimator, GridOffsetAndSpacingFollowTheWindows) {
   EXPECT_EQ(g.step_samples, static_cast<int>(std::lround((1.0 - p.window_overlap) * g.window_samples)));
   EXPECT_EQ(g.windows, (2000 - g.window_samples) / g.step_samples + 1);
   Workspace ws(p, geo, 4, 2000);
+  // Before any estimate the maps already carry the full-frame grid (consumers
+  // build scan converters and ROI grids from it at configure time).
+  const io::FloatMap before = ws.strain;
+  const io::FloatMap disp_before = ws.displacement_samples;
   SyntheticParams sp;
   sp.lines = 4;
   const auto pair = test::make_pair(sp, test::uniform_strain(0.0));
   ASSERT_EQ(estimate(p, ws, pair.pre, pair.post), Status::ok);
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_DOUBLE_EQ(before.offset[k], ws.strain.offset[k]);
+    EXPECT_DOUBLE_EQ(before.spacing[k], ws.strain.spacing[k]);
+    EXPECT_DOUBLE_EQ(disp_before.offset[k], ws.displacement_samples.offset[k]);
+    EXPECT_DOUBLE_EQ(disp_before.spacing[k], ws.displacement_samples.spacing[k]);
+  }
+  EXPECT_EQ(before.lines, ws.strain.lines);
+  EXPECT_EQ(before.samples, ws.strain.samples);
   EXPECT_DOUBLE_EQ(ws.strain.offset[1],
                    0.5 * (g.window_samples - 1) + 0.5 * (g.kernel_windows - 1) * g.step_samples);
   EXPECT_DOUBLE_EQ(ws.strain.spacing[1], g.step_samples);

@@ -188,8 +188,14 @@ TEST(Stiffness, StrainRatioAndEq17) {
   // Clamped into the device range.
   EXPECT_DOUBLE_EQ(haptics::stiffness_from_strain(p, A, 1e-4, 0.01).k_render_N_per_m, p.k_max_N_per_m);
   EXPECT_DOUBLE_EQ(haptics::stiffness_from_strain(p, A, 0.5, 0.01).k_render_N_per_m, p.k_min_N_per_m);
-  // No estimate from non-positive or NaN strain.
+  // While the palpation unloads both strains are negative: the same modulus ratio.
+  const auto unloading = haptics::stiffness_from_strain(p, A, -0.01 / 3.0, -0.01);
+  ASSERT_TRUE(unloading.valid);
+  EXPECT_NEAR(unloading.modulus_Pa, 9000.0, 1e-6);
+  EXPECT_NEAR(unloading.k_render_N_per_m, 3.0 * p.k_reference_N_per_m, 1e-6);
+  // No estimate from strains of opposite signs, zero or NaN strain.
   EXPECT_FALSE(haptics::stiffness_from_strain(p, A, -0.01, 0.01).valid);
+  EXPECT_FALSE(haptics::stiffness_from_strain(p, A, 0.01, -0.01).valid);
   EXPECT_FALSE(haptics::stiffness_from_strain(p, A, 0.01, 0.0).valid);
   EXPECT_FALSE(haptics::stiffness_from_strain(p, A, std::nan(""), 0.01).valid);
   // The literal Eq. (14)-(17): sub-millinewton, and larger for softer tissue.

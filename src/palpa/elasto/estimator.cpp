@@ -145,9 +145,16 @@ Workspace::Workspace(const EstimatorParams& p, const io::ProbeGeometry& geometry
   if (lines <= 0) {
     throw std::invalid_argument("elasto::Workspace: lines = " + std::to_string(lines) + ", expected > 0");
   }
+  // The maps start on the full-frame grid (the one estimate() on the full
+  // frame produces), so their geometry is right before the first estimate:
+  // consumers build scan converters and ROI grids from it.
+  const double step = grid_.step_samples;
   strain = io::FloatMap(geometry, lines, grid_.strain_points);
+  resize_map(strain, geometry, lines, grid_.strain_points, 0.0, grid_.strain_centre0, step);
   displacement_samples = io::FloatMap(geometry, lines, grid_.windows);
+  resize_map(displacement_samples, geometry, lines, grid_.windows, 0.0, grid_.window_centre0, step);
   correlation = io::FloatMap(geometry, lines, grid_.windows);
+  resize_map(correlation, geometry, lines, grid_.windows, 0.0, grid_.window_centre0, step);
   if (p.pool_half_lines < 0 || p.pool_half_lines > kMaxPoolHalf) {
     bad("pool_half_lines", p.pool_half_lines, "in [0, " + std::to_string(kMaxPoolHalf) + "]");
   }

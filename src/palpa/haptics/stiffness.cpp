@@ -37,8 +37,12 @@ double eq14_17_force(double area_m2, double modulus_Pa, double length_m, double 
 StiffnessEstimate stiffness_from_strain(const StiffnessParams& p, double area_m2, double roi_strain,
                                         double reference_strain) noexcept {
   StiffnessEstimate s;
-  if (!(std::isfinite(roi_strain) && std::isfinite(reference_strain) && std::isfinite(area_m2) &&
-        roi_strain > p.min_strain && reference_strain > p.min_strain && area_m2 > 0.0)) {
+  // Palpation unloads half of the time: then both strains are negative
+  // (extension) and their ratio is the same modulus ratio. Strains of
+  // opposite signs (a turning point, noise) or too small give no estimate.
+  const bool same_sign = (roi_strain > 0.0) == (reference_strain > 0.0);
+  if (!(std::isfinite(roi_strain) && std::isfinite(reference_strain) && std::isfinite(area_m2) && same_sign &&
+        std::abs(roi_strain) > p.min_strain && std::abs(reference_strain) > p.min_strain && area_m2 > 0.0)) {
     return s;
   }
   s.modulus_Pa = p.reference_modulus_Pa * reference_strain / roi_strain; // E_roi = E_ref ε_ref / ε̄_roi

@@ -40,7 +40,9 @@ struct StiffnessEstimate {
   double k_render_N_per_m = 0.0;   ///< mapped and clamped
 };
 
-/// Strain-ratio stiffness for an ROI of area `area_m2` (π σx σy). noexcept.
+/// Strain-ratio stiffness for an ROI of area `area_m2` (π σx σy). Both
+/// strains must have the same sign (compression, or extension while the
+/// palpation unloads) and magnitudes above `min_strain`. noexcept.
 [[nodiscard]] StiffnessEstimate stiffness_from_strain(const StiffnessParams& p, double area_m2,
                                                       double roi_strain, double reference_strain) noexcept;
 

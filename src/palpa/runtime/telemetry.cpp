@@ -74,4 +74,46 @@ void write_control_row(std::ostream& os, const ControlTelemetry& r) {
   os.write(b.data(), static_cast<std::streamsize>(b.size()));
 }
 
+const std::array<std::string_view, kSessionColumnCount>& session_columns() noexcept {
+  static const std::array<std::string_view, kSessionColumnCount> cols = [] {
+    std::array<std::string_view, kSessionColumnCount> c{};
+    std::size_t i = 0;
+    for (const auto name : control_columns()) {
+      c[i++] = name;
+    }
+    for (const std::string_view name : {"roi_u", "roi_v", "strain_roi", "k_rendered", "haptic_fz", "frame_id",
+                                        "path_index", "repetition", "f_true", "k_est", "fault"}) {
+      c[i++] = name;
+    }
+    return c;
+  }();
+  return cols;
+}
+
+void write_session_header(std::ostream& os) {
+  const auto& cols = session_columns();
+  for (std::size_t i = 0; i < cols.size(); ++i) {
+    os << (i == 0 ? "" : ",") << cols[i];
+  }
+}
+
+void write_session_row(std::ostream& os, const SessionTelemetry& r) {
+  write_control_row(os, r.control);
+  fmt::memory_buffer b;
+  if (r.haptic_on) {
+    fmt::format_to(std::back_inserter(b), ",{:.9g},{:.9g},{:.9g},{:.9g}", r.roi_u, r.roi_v, r.strain_roi,
+                   r.k_rendered);
+  } else {
+    fmt::format_to(std::back_inserter(b), ",,,,");
+  }
+  fmt::format_to(std::back_inserter(b), ",{:.9g},{}", r.haptic_fz, r.frame_id);
+  if (r.path_index >= 0 && r.repetition >= 0) {
+    fmt::format_to(std::back_inserter(b), ",{},{}", r.path_index, r.repetition);
+  } else {
+    fmt::format_to(std::back_inserter(b), ",,");
+  }
+  fmt::format_to(std::back_inserter(b), ",{:.9g},{:.9g},{}", r.f_true, r.k_est, r.fault);
+  os.write(b.data(), static_cast<std::streamsize>(b.size()));
+}
+
 } // namespace palpa::runtime

@@ -13,6 +13,7 @@
 /// that vp = v_f + vte holds column by column (Eq. 11).
 
 #include <array>
+#include <cstdint>
 #include <ostream>
 #include <string_view>
 
@@ -50,5 +51,37 @@ void write_control_row(std::ostream& os, const ControlTelemetry& row);
 inline constexpr std::size_t kControlColumnCount = 37;
 /// The column names in order, for readers and tests.
 [[nodiscard]] const std::array<std::string_view, kControlColumnCount>& control_columns() noexcept;
+
+/// A row of the closed-loop simulation (`palpa sim`): the control columns,
+/// then
+///   roi_u, roi_v      ROI centre, RF pixels (scan line, sample); empty outside haptic feedback
+///   strain_roi        ε̄_roi of the last valid elastogram (dimensionless); empty outside haptic feedback
+///   k_rendered        rendered stiffness, N/m; empty outside haptic feedback
+///   haptic_fz         force sent to the haptic device along the handler z, N
+///   frame_id          id of the newest elastogram published to the haptic loop (0: none yet)
+///   path_index        haptic square-path position 0..positions-1; empty outside the repetitions
+///   repetition        repetition 0..repetitions-1; empty outside the repetitions
+///   f_true            the simulated world's true contact force along the probe axis, N
+///   k_est             K in Eq. (2) this tick, N/m (the online estimate when it runs)
+///   fault             the supervisor's latched fault; empty when none
+/// Plain data: filled in the 1 kHz loop without allocation, formatted later.
+struct SessionTelemetry {
+  ControlTelemetry control{};
+  bool haptic_on = false;
+  double roi_u = 0.0, roi_v = 0.0, strain_roi = 0.0, k_rendered = 0.0;
+  double haptic_fz = 0.0;
+  std::uint64_t frame_id = 0;
+  int path_index = -1; ///< < 0: empty
+  int repetition = -1;
+  double f_true = 0.0;
+  double k_est = 0.0;
+  const char* fault = ""; ///< a static string (runtime::to_string(Fault)), "" = none
+};
+
+inline constexpr std::size_t kSessionColumnCount = kControlColumnCount + 11;
+[[nodiscard]] const std::array<std::string_view, kSessionColumnCount>& session_columns() noexcept;
+void write_session_header(std::ostream& os);
+/// One row (no newline).
+void write_session_row(std::ostream& os, const SessionTelemetry& row);
 
 } // namespace palpa::runtime

@@ -1,0 +1,109 @@
+// palpa sim: the closed-loop simulation of the paper's experiment (the main
+// job). Thin wiring: options → SessionConfig/SessionOptions → run_session.
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <ctime>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "commands.hpp"
+#include "palpa/runtime/session.hpp"
+
+namespace palpa::apps {
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+extern "C" void on_signal(int /*sig*/) { g_stop.store(true); }
+
+/// The default scenario: scenarios/paper.yaml under the working folder, else
+/// next to the source tree the binary was built from.
+std::filesystem::path default_scenario() {
+  const std::filesystem::path here = "scenarios/paper.yaml";
+  if (std::filesystem::exists(here)) {
+    return here;
+  }
+  return std::filesystem::path(PALPA_SOURCE_DIR) / "scenarios" / "paper.yaml";
+}
+
+std::filesystem::path default_out() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  localtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y%m%d-%H%M%S", &tm);
+  std::filesystem::path p = std::filesystem::path("runs") / (std::string("sim-") + buf);
+  for (int i = 2; std::filesystem::exists(p); ++i) {
+    p = std::filesystem::path("runs") / fmt::format("sim-{}-{}", buf, i);
+  }
+  return p;
+}
+
+} // namespace
+
+void add_sim(CLI::App& app, CommandList& commands) {
+  auto* sub = app.add_subcommand("sim", "Closed-loop simulation of the paper's experiment (palpation, "
+                                        "teleoperation, haptic feedback) with telemetry, summary, report and figures");
+  struct Options {
+    std::string scenario;
+    std::string out;
+    std::optional<double> duration;
+    std::optional<std::uint64_t> seed;
+    bool realtime = false;
+    bool log_every_tick = false;
+    bool no_figures = false;
+    std::vector<std::string> sets;
+  };
+  auto opt = std::make_shared<Options>();
+  sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
+  sub->add_option("--out", opt->out, "Run folder; default a new folder runs/sim-<date>-<time>");
+  sub->add_option("--duration", opt->duration, "Cut the timeline to this many seconds")
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--seed", opt->seed, "Seed of every random stream (sensor noise, scatterers, RF noise)");
+  sub->add_flag("--realtime", opt->realtime, "Pace the loops against the wall clock (default: lock-step)");
+  sub->add_flag("--log-every-tick", opt->log_every_tick, "Telemetry at 1 kHz (default: session.log_period_s)");
+  sub->add_flag("--no-figures", opt->no_figures, "Skip the gnuplot figures");
+  sub->add_option("--set", opt->sets, "Override a scenario key, KEY.PATH=YAML, e.g. control.f0_N=4 (repeatable)");
+  commands.add(sub, [opt] {
+    const std::filesystem::path scenario =
+        opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
+    std::vector<runtime::Override> overrides;
+    for (const auto& s : opt->sets) {
+      overrides.push_back(runtime::parse_override(s));
+    }
+    runtime::SessionConfig cfg = runtime::load_session_config(scenario, overrides);
+    runtime::SessionOptions so;
+    so.out_dir = opt->out.empty() ? default_out() : std::filesystem::path(opt->out);
+    so.duration_s = opt->duration;
+    so.seed = opt->seed;
+    so.realtime = opt->realtime;
+    so.log_every_tick = opt->log_every_tick;
+    so.figures = !opt->no_figures;
+    so.stop = &g_stop;
+    so.progress = &std::cout;
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    std::cout << fmt::format("sim: {} -> {} ({} s simulated{})\n", scenario.string(), so.out_dir.string(),
+                             so.duration_s ? std::min(*so.duration_s, cfg.duration_s) : cfg.duration_s,
+                             so.realtime ? ", paced in real time" : ", lock-step");
+    const runtime::SessionResult r = runtime::run_session(std::move(cfg), so);
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+    std::cout << fmt::format("sim: {:.1f} s simulated in {:.1f} s wall ({:.2f}x real time), {} RF frames, {} "
+                             "telemetry rows{}\n",
+                             r.simulated_s, r.wall_s, r.realtime_factor, r.rf_frames, r.telemetry_rows,
+                             r.interrupted ? ", interrupted (controlled stop)" : "");
+    std::cout << fmt::format("sim: report at {}\n", (so.out_dir / "report.md").string());
+    return r.interrupted ? 130 : 0;
+  });
+}
+
+} // namespace palpa::apps

@@ -1,0 +1,73 @@
+#pragma once
+/// @file
+/// The closed-loop simulated session (`palpa sim`): the paper's whole
+/// experiment on the simulated world, nothing mocked between the parts.
+///
+/// Wiring (DESIGN.md data flow), each part behind its hw interface:
+///   SimulatedRobot (URDF + KDL, DLS, actuator lag)  ── hw::ProbeRobot
+///   SimulatedForceSensor (contact + gravity + bias + noise) ── hw::ForceSensor
+///   SimulatedScanner (RF synthesis of the deformed phantom) ── hw::UltrasoundScanner
+///   SimulatedHaptic (Virtuose-like device + scripted hand) ── hw::HapticDevice
+///   the world: phantom FEM contact (ContactSolver), re-solved when the
+///   imaging section moves; its force feeds the sensor.
+/// The product side reads only the interfaces: gravity/bias compensation
+/// (calibrated at start-up by least squares over static poses), the fused
+/// controller (Eq. 1-11, optional online K), the supervisor, the mode
+/// machine, the elastography sequence on every RF frame, the haptic
+/// renderer on the published elastogram.
+///
+/// Clock. One simulated clock; control and haptic ticks at 1 kHz, RF frames
+/// at rf.frame_rate_hz. Deterministic lock-step by default: the imaging
+/// pipeline runs on two worker threads (RF synthesis of frame k during
+/// [t_k, t_k+1), elastography of frame k during [t_k+1, t_k+2)) and the
+/// control thread waits for each stage at the frame boundary where its
+/// result is due, so the output is the same for the same seed whatever the
+/// machine's speed; the elastogram of frame k reaches the haptic loop at
+/// t_k + 2/frame_rate (50 ms at 40 Hz, a scanner-plus-processing latency).
+/// `realtime` also paces every tick against the wall clock (and counts the
+/// ticks that start late as overruns for the supervisor).
+///
+/// Start-up: gravity/bias calibration (probe in the air, static poses), not
+/// logged; the timeline (t = 0 in telemetry) starts after it.
+
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "palpa/runtime/session_config.hpp"
+
+namespace palpa::runtime {
+
+struct SessionOptions {
+  std::filesystem::path out_dir;       ///< run folder (created)
+  std::optional<double> duration_s;    ///< cuts the timeline short
+  std::optional<std::uint64_t> seed;   ///< replaces session.seed and rf.seed
+  bool realtime = false;               ///< pace against the wall clock
+  bool log_every_tick = false;         ///< 1 kHz telemetry instead of session.log_period_s
+  bool figures = true;                 ///< run gnuplot for the PNG figures
+  const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
+  std::ostream* progress = nullptr;    ///< one line per simulated 10 s, if set
+};
+
+struct SessionResult {
+  double simulated_s = 0.0;
+  double wall_s = 0.0;
+  double realtime_factor = 0.0;
+  long ticks = 0;
+  long telemetry_rows = 0;
+  int rf_frames = 0;
+  bool interrupted = false;
+  std::vector<std::string> files; ///< written into out_dir
+};
+
+/// Runs a whole session and writes the run folder: telemetry.csv,
+/// summary.json, report.md, haptic_positions.csv, figures and snapshots.
+/// Throws (configuration, files) before the loop starts; the loop itself
+/// reports faults through the supervisor and the telemetry.
+SessionResult run_session(SessionConfig config, const SessionOptions& options);
+
+} // namespace palpa::runtime
