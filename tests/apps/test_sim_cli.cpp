@@ -1,0 +1,122 @@
+// `palpa sim` from the command line: every option has an effect that could
+// be absent, and bad input ends with a message naming it and a non-zero exit.
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "cli_support.hpp"
+
+using namespace palpa;
+namespace fs = std::filesystem;
+
+namespace {
+const std::string kScenario = std::string(PALPA_SOURCE_DIR) + "/scenarios/paper.yaml";
+
+nlohmann::json summary(const fs::path& dir) {
+  std::ifstream in(dir / "summary.json");
+  return nlohmann::json::parse(in);
+}
+} // namespace
+
+TEST(SimCli, DurationOutAndLogPeriod) {
+  const test::TempDir d("sim-duration");
+  const auto r = test::run_palpa("sim --scenario " + kScenario + " --duration 0.5 --no-figures --out " +
+                                 (d.path() / "run").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("report at"), std::string::npos) << r.output;
+  const auto csv = test::read_csv(d.path() / "run" / "telemetry.csv");
+  EXPECT_EQ(csv.rows.size(), 50u); // 0.5 s at the default 10 ms
+  EXPECT_GE(csv.column("fault"), 0);
+  EXPECT_FALSE(fs::exists(d.path() / "run" / "fig6_force.png")); // --no-figures
+  EXPECT_TRUE(fs::exists(d.path() / "run" / "summary.json"));
+}
+
+TEST(SimCli, LogEveryTickAndSeed) {
+  const test::TempDir d("sim-tick");
+  const std::string base = "sim --scenario " + kScenario + " --duration 0.3 --no-figures --log-every-tick --out ";
+  ASSERT_EQ(test::run_palpa(base + (d.path() / "a").string() + " --seed 7").exit_code, 0);
+  ASSERT_EQ(test::run_palpa(base + (d.path() / "b").string() + " --seed 8").exit_code, 0);
+  const auto a = test::read_csv(d.path() / "a" / "telemetry.csv");
+  const auto b = test::read_csv(d.path() / "b" / "telemetry.csv");
+  ASSERT_EQ(a.rows.size(), 300u); // 1 kHz
+  ASSERT_EQ(b.rows.size(), 300u);
+  const int f = a.column("f_meas");
+  int differ = 0;
+  for (std::size_t i = 0; i < a.rows.size(); ++i) {
+    differ += a.rows[i][static_cast<std::size_t>(f)] != b.rows[i][static_cast<std::size_t>(f)] ? 1 : 0;
+  }
+  EXPECT_GT(differ, 250); // another seed, another sensor noise
+  EXPECT_EQ(summary(d.path() / "a")["seed"], 7);
+}
+
+TEST(SimCli, RealtimePacesAgainstTheWallClock) {
+  const test::TempDir d("sim-rt");
+  const auto r = test::run_palpa("sim --scenario " + kScenario + " --duration 0.3 --no-figures --realtime --out " +
+                                 (d.path() / "run").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("paced in real time"), std::string::npos);
+  const auto s = summary(d.path() / "run");
+  // Paced: never faster than the wall clock (calibration included).
+  EXPECT_LE(s["realtime_factor"].get<double>(), 1.01);
+  EXPECT_GT(s["realtime_factor"].get<double>(), 0.5);
+}
+
+TEST(SimCli, DefaultsFindThePaperScenarioAndANewRunFolder) {
+  const test::TempDir d("sim-defaults");
+  // From a folder without scenarios/: the scenario of the source tree, and runs/ made there.
+  const auto r = test::run_palpa("--version; cd " +
+                                 d.path().string() + " && " + std::string(PALPA_BINARY_DIR) +
+                                 "/palpa sim --duration 0.2 --no-figures");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("paper.yaml"), std::string::npos) << r.output;
+  int runs = 0;
+  for (const auto& e : fs::directory_iterator(d.path() / "runs")) {
+    EXPECT_EQ(e.path().filename().string().rfind("sim-", 0), 0u) << e.path();
+    EXPECT_TRUE(fs::exists(e.path() / "telemetry.csv"));
+    ++runs;
+  }
+  EXPECT_EQ(runs, 1);
+}
+
+TEST(SimCli, BadInputIsNamedAndExitsNonZero) {
+  const test::TempDir d("sim-bad");
+  const std::string out = " --no-figures --duration 0.2 --out " + (d.path() / "x").string();
+  struct Case {
+    std::string args;
+    std::string expect;
+  };
+  for (const Case& c : {
+           Case{"sim --scenario /nonexistent/p.yaml" + out, "/nonexistent/p.yaml"},
+           Case{"sim --scenario " + kScenario + " --set control.f0_N=-2" + out, "control.f0_N"},
+           Case{"sim --scenario " + kScenario + " --set nonsense" + out, "KEY.PATH=VALUE"},
+           Case{"sim --scenario " + kScenario + " --set robot.urdf=missing.urdf" + out, "missing.urdf"},
+           Case{"sim --scenario " + kScenario + " --set robot.phantom_top_center_br_m=[2.5,0,0]" + out,
+                "not reachable"},
+           Case{"sim --scenario " + kScenario + " --set 'faults=[{type: force_nan, start_s: 1, duration_s: 1}]'" + out,
+                "not implemented yet"},
+           Case{"sim --scenario " + kScenario + " --duration -1" + out, "--duration"},
+           Case{"sim --scenario " + kScenario + " --seed abc" + out, "--seed"},
+       }) {
+    const auto r = test::run_palpa(c.args);
+    EXPECT_NE(r.exit_code, 0) << c.args;
+    EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.args << "\n" << r.output;
+  }
+}
+
+TEST(SimCli, SecondRobotRunsTheSameScenario) {
+  // The robot is a parameter: the UR5e, with its own seed posture and the
+  // phantom placed in its workspace, runs the scenario's start unchanged.
+  const test::TempDir d("sim-ur5e");
+  const auto r = test::run_palpa("sim --scenario " + kScenario +
+                                 " --set robot.urdf=" + std::string(PALPA_SOURCE_DIR) + "/robots/ur5e.urdf" +
+                                 " --set 'robot.q_seed=[0,-1.5708,1.5708,-1.5708,-1.5708,0]'" +
+                                 " --set 'robot.phantom_top_center_br_m=[-0.49,-0.13,0.15]'" +
+                                 " --duration 4 --no-figures --out " + (d.path() / "run").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto s = summary(d.path() / "run");
+  EXPECT_EQ(s["robot"], "ur5e");
+  EXPECT_LT(s["force_rms_error_N"]["palpation"].get<double>(), 0.35);
+}

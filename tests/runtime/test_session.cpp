@@ -1,0 +1,221 @@
+// The closed-loop session on a shortened paper scenario (16 s simulated):
+// palpation, teleoperation with two handler motions, haptic feedback with two
+// repetitions of the square path. Asserts the paper's behaviour from the run
+// folder (telemetry, summary, haptic positions), and determinism.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "cli_support.hpp"
+#include "palpa/runtime/session.hpp"
+#include "palpa/runtime/telemetry.hpp"
+
+using namespace palpa;
+namespace fs = std::filesystem;
+
+namespace {
+
+const fs::path kScenario = fs::path(PALPA_SOURCE_DIR) / "scenarios" / "paper.yaml";
+
+std::vector<runtime::Override> short_timeline() {
+  return {
+      {"operator.teleoperation_button_s", "3.5"},
+      {"operator.handler_segments",
+       "[{start_s: 4.0, end_s: 5.5, translation_m: [0.008, 0, 0], rotation_tu_rad: [0, 0, 0]},"
+       " {start_s: 6.5, end_s: 8.0, translation_m: [0, 0, 0], rotation_tu_rad: [0, 0, 0.1]}]"},
+      {"operator.haptic_button_s", "9.0"},
+      {"operator.haptic_path.start_s", "10.0"},
+      {"operator.haptic_path.repetitions", "2"},
+      {"snapshots", "[3.0, 10.9]"},
+      {"session.duration_s", "16.0"},
+  };
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("palpa-session-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+/// Telemetry and CSV tables with numeric access by column name.
+struct Table : test::Csv {
+  [[nodiscard]] std::size_t col(const std::string& name) const {
+    const int c = column(name);
+    EXPECT_GE(c, 0) << "no column " << name;
+    return static_cast<std::size_t>(std::max(c, 0));
+  }
+  [[nodiscard]] double num(std::size_t r, const std::string& name) const { return std::stod(rows[r][col(name)]); }
+};
+
+Table read_table(const fs::path& p) { return Table{test::read_csv(p)}; }
+
+/// One run shared by the tests of this file (it is the expensive part).
+class SessionRun : public ::testing::Test {
+protected:
+  static void SetUpTestSuite() {
+    dir_ = temp_dir("a");
+    runtime::SessionOptions o;
+    o.out_dir = dir_;
+    o.log_every_tick = true;
+    result_ = runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
+  }
+  static void TearDownTestSuite() { fs::remove_all(dir_); }
+  static fs::path dir_;
+  static runtime::SessionResult result_;
+};
+fs::path SessionRun::dir_;
+runtime::SessionResult SessionRun::result_;
+
+} // namespace
+
+TEST_F(SessionRun, RunFolderIsCompleteAndEveryFileParses) {
+  for (const char* f : {"telemetry.csv", "summary.json", "report.md", "haptic_positions.csv"}) {
+    ASSERT_TRUE(fs::exists(dir_ / f)) << f;
+    EXPECT_GT(fs::file_size(dir_ / f), 100u) << f;
+  }
+  const Table t = read_table(dir_ / "telemetry.csv");
+  const auto& cols = runtime::session_columns();
+  ASSERT_EQ(t.header.size(), cols.size());
+  for (std::size_t i = 0; i < cols.size(); ++i) {
+    EXPECT_EQ(t.header[i], cols[i]);
+  }
+  // One row per 1 kHz tick of the 16 s timeline, none lost, all complete.
+  EXPECT_EQ(t.rows.size(), 16000u);
+  EXPECT_EQ(result_.telemetry_rows, 16000);
+  for (const auto& r : t.rows) {
+    ASSERT_EQ(r.size(), cols.size());
+  }
+  const auto j = nlohmann::json::parse(slurp(dir_ / "summary.json"));
+  for (const char* k : {"force_rms_error_N", "force_max_error_N", "teleop_convergence_s", "haptic_max_sd_N", "snre",
+                        "cnr_db", "realtime_factor"}) {
+    EXPECT_TRUE(j.contains(k)) << k;
+  }
+  EXPECT_TRUE(j["force_rms_error_N"].is_object());
+  // The figures and the two snapshots are PNG files.
+  int pngs = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir_)) {
+    if (e.path().extension() == ".png") {
+      std::ifstream in(e.path(), std::ios::binary);
+      char sig[8] = {};
+      in.read(sig, 8);
+      EXPECT_EQ(std::string(sig + 1, 3), "PNG") << e.path();
+      ++pngs;
+    }
+  }
+  EXPECT_GE(pngs, 2 + 5);
+  EXPECT_NE(slurp(dir_ / "report.md").find("Force tracking"), std::string::npos);
+}
+
+TEST_F(SessionRun, ForceTracksTheSinusoidWithinTheStatedBound) {
+  const auto j = nlohmann::json::parse(slurp(dir_ / "summary.json"));
+  // Eq. (2) against the FEM contact (K ≈ K_true = 1000 N/m, λ_f = 20 /s):
+  // first-order lag of the 3 N peak-to-peak, 2 s sinusoid ≈ 1.5·π/20 ≈ 0.23 N
+  // amplitude (RMS 0.17 N), plus sensor noise. Bound: 0.3 N RMS, 0.6 N max.
+  for (const char* phase : {"palpation", "teleoperation", "haptic_feedback"}) {
+    ASSERT_TRUE(j["force_rms_error_N"][phase].is_number()) << phase;
+    EXPECT_LT(j["force_rms_error_N"][phase].get<double>(), 0.3) << phase;
+    EXPECT_LT(j["force_max_error_N"][phase].get<double>(), 0.6) << phase;
+  }
+  // And what the phantom felt (the world's force, not the sensor's) stays
+  // within the palpation's range plus the tracking error.
+  const Table t = read_table(dir_ / "telemetry.csv");
+  for (std::size_t r = 3000; r < t.rows.size(); ++r) {
+    ASSERT_GT(t.num(r, "f_true"), 5.0 - 0.7);
+    ASSERT_LT(t.num(r, "f_true"), 8.0 + 0.7);
+  }
+}
+
+TEST_F(SessionRun, ProbeYVelocityIsTheForceTasksWhileTeleoperating) {
+  const Table t = read_table(dir_ / "telemetry.csv");
+  int teleop_rows = 0;
+  double max_dev = 0.0;
+  for (std::size_t r = 0; r < t.rows.size(); ++r) {
+    if (t.rows[r][t.col("mode")] == "teleoperation") {
+      ++teleop_rows;
+      max_dev = std::max(max_dev, std::abs(t.num(r, "vp_1") - t.num(r, "v_f_y")));
+    }
+  }
+  EXPECT_GT(teleop_rows, 5000); // 3.5 s to 9 s
+  EXPECT_LT(max_dev, 1e-9);     // 9 significant digits in the CSV
+}
+
+TEST_F(SessionRun, TeleoperationConvergesAfterEachHandlerStop) {
+  const auto j = nlohmann::json::parse(slurp(dir_ / "summary.json"));
+  const auto& c = j["teleop_convergence_s"];
+  ASSERT_EQ(c.size(), 2u);
+  for (const auto& v : c) {
+    ASSERT_TRUE(v.is_number());
+    // λ_te = 6 /s: ln(20)/6 = 0.50 s; the robot's lag and the DLS add a little.
+    EXPECT_GT(v.get<double>(), 0.35);
+    EXPECT_LT(v.get<double>(), 0.8);
+  }
+}
+
+TEST_F(SessionRun, HapticForceIsHigherOverTheStiffInclusionThanOverBackground) {
+  // The square's right edge (side 1, positions 28-54) crosses the stiff
+  // inclusion at 22 mm lateral, 50 mm deep; the left edge (side 3, positions
+  // 83-109) runs through background at the same depths. Same push.
+  const Table h = read_table(dir_ / "haptic_positions.csv");
+  ASSERT_EQ(h.rows.size(), 110u);
+  auto mean_over = [&](int a, int b) {
+    double s = 0.0;
+    for (int i = a; i <= b; ++i) {
+      s += h.num(static_cast<std::size_t>(i), "mean");
+    }
+    return s / (b - a + 1);
+  };
+  const double over_inclusion = mean_over(35, 47);
+  const double background = mean_over(90, 102);
+  EXPECT_GT(over_inclusion, 1.15 * background) << over_inclusion << " N vs " << background << " N";
+  // Every position has both repetitions.
+  for (std::size_t i = 0; i < h.rows.size(); ++i) {
+    EXPECT_EQ(h.num(i, "repetitions"), 2.0);
+  }
+}
+
+TEST_F(SessionRun, SameSeedGivesIdenticalTelemetryAndAnotherSeedDoesNot) {
+  const fs::path b = temp_dir("b");
+  runtime::SessionOptions o;
+  o.out_dir = b;
+  o.log_every_tick = true;
+  o.figures = false;
+  (void)runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
+  EXPECT_EQ(slurp(dir_ / "telemetry.csv"), slurp(b / "telemetry.csv"));
+  fs::remove_all(b);
+
+  const fs::path c = temp_dir("c");
+  o.out_dir = c;
+  o.seed = 2;
+  o.duration_s = 1.0;
+  (void)runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
+  const Table a = read_table(dir_ / "telemetry.csv");
+  const Table other = read_table(c / "telemetry.csv");
+  ASSERT_EQ(other.rows.size(), 1000u);
+  int differ = 0;
+  for (std::size_t r = 0; r < other.rows.size(); ++r) {
+    differ += other.rows[r][other.col("f_meas")] != a.rows[r][a.col("f_meas")] ? 1 : 0;
+  }
+  EXPECT_GT(differ, 900); // the sensor noise differs
+  fs::remove_all(c);
+}
+
+TEST(Session, BadOptionsAreRejectedBeforeTheLoop) {
+  runtime::SessionOptions o;
+  o.out_dir = temp_dir("bad");
+  o.duration_s = -1.0;
+  EXPECT_THROW((void)runtime::run_session(runtime::load_session_config(kScenario), o), std::invalid_argument);
+  fs::remove_all(o.out_dir);
+}

@@ -1,0 +1,124 @@
+// The session's scenario sections: the default file loads with the values it
+// states, overrides apply, and every class of bad input is rejected with a
+// message naming the file, the key and what was expected.
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "palpa/runtime/session_config.hpp"
+
+using namespace palpa;
+namespace fs = std::filesystem;
+
+namespace {
+const fs::path kScenario = fs::path(PALPA_SOURCE_DIR) / "scenarios" / "paper.yaml";
+
+/// The message of the ConfigError `f` throws ("" if none).
+template <class F> std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const io::ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::string with(const std::string& key, const std::string& value) {
+  return error_of([&] { (void)runtime::load_session_config(kScenario, {{key, value}}); });
+}
+} // namespace
+
+TEST(SessionConfig, PaperScenarioLoadsWithItsStatedValues) {
+  const auto c = runtime::load_session_config(kScenario);
+  EXPECT_DOUBLE_EQ(c.duration_s, 190.5);
+  EXPECT_DOUBLE_EQ(c.controller.palpation.f0_N, 5.0);
+  EXPECT_DOUBLE_EQ(c.controller.palpation.delta_f_N, 3.0);
+  EXPECT_DOUBLE_EQ(c.controller.palpation.period_s, 2.0);
+  EXPECT_DOUBLE_EQ(c.timeline.teleoperation_button_s, 13.0);
+  EXPECT_DOUBLE_EQ(c.timeline.haptic_button_s, 52.0);
+  EXPECT_EQ(c.timeline.haptic_path.positions, 110);
+  EXPECT_EQ(c.timeline.haptic_path.repetitions, 50);
+  EXPECT_DOUBLE_EQ(c.timeline.haptic_path.duration_s(), 137.5);
+  EXPECT_EQ(c.timeline.handler_segments.size(), 9u);
+  EXPECT_EQ(c.handler_stops_s().size(), 9u);
+  EXPECT_TRUE(fs::exists(c.robot.urdf)) << c.robot.urdf; // resolved next to the scenario
+  EXPECT_EQ(c.elasto.sequence.pairing, elasto::Pairing::band);
+  EXPECT_EQ(c.world.probe.samples, 5120);
+  EXPECT_TRUE(c.faults.empty());
+  // The session ends after the last repetition.
+  EXPECT_GE(c.duration_s, c.timeline.haptic_path.start_s + c.timeline.haptic_path.duration_s());
+}
+
+TEST(SessionConfig, OverridesReplaceAndCreateKeys) {
+  const auto c = runtime::load_session_config(
+      kScenario, {runtime::parse_override("control.f0_N=4.5"), runtime::parse_override("robot.q_seed=[0,0,0,0,0,0]"),
+                  runtime::parse_override("control.online_stiffness.enabled=true"),
+                  runtime::parse_override("phantom.background_modulus_pa=30000")});
+  EXPECT_DOUBLE_EQ(c.controller.palpation.f0_N, 4.5);
+  EXPECT_EQ(c.robot.q_seed, std::vector<double>(6, 0.0));
+  EXPECT_TRUE(c.online_stiffness);
+  EXPECT_DOUBLE_EQ(c.world.phantom.background_modulus_pa, 30000.0); // the world sections see them too
+}
+
+TEST(SessionConfig, MalformedOverridesAreRejected) {
+  for (const char* bad : {"noequals", "=3", "a..b=1", "a.b=", ".a=1", "a b=1"}) {
+    const std::string msg = error_of([&] { (void)runtime::parse_override(bad); });
+    EXPECT_NE(msg.find(bad), std::string::npos) << bad << ": " << msg;
+  }
+  // A value that is not YAML, and a path through a scalar.
+  EXPECT_NE(with("control.f0_N", "[1, 2").find("not valid YAML"), std::string::npos);
+  EXPECT_NE(with("control.f0_N.x", "1").find("not a mapping"), std::string::npos);
+}
+
+TEST(SessionConfig, BadValuesNameTheFileTheKeyAndWhatIsExpected) {
+  struct Case {
+    const char* key;
+    const char* value;
+    const char* expect;
+  };
+  for (const Case& k : {
+           Case{"control.f0_N", "-1", "control.f0_N"},
+           Case{"control.period_s", "abc", "control.period_s"},
+           Case{"control.wrong", "1", "control.wrong"},
+           Case{"wrong_section", "1", "one of the keys"},
+           Case{"elasto.pairing", "best", "one of: consecutive, band, persistence"},
+           Case{"operator.haptic_path.positions", "2", "operator.haptic_path.positions"},
+           Case{"operator.haptic_button_s", "5", "operator.haptic_button_s"},
+           Case{"operator.handler_segments", "[{start_s: 20, end_s: 19}]", "end_s"},
+           Case{"operator.handler_segments", "[{start_s: 60, end_s: 61}]", "inside the teleoperation"},
+           Case{"robot.q_seed", "[]", "robot.q_seed"},
+           Case{"robot.urdf", "''", "robot.urdf"},
+           Case{"sensor.com_s_m", "[0, 0]", "sensor.com_s_m"},
+           Case{"session.seed", "-3", "session.seed"},
+           Case{"haptic.k_min_N_per_m", "3000", "haptic.k_min_N_per_m"},
+           Case{"elasto.band_min_strain", "0.05", "elasto.band_min_strain"},
+           Case{"faults", "[{type: force_spike, start_s: 1, duration_s: 1}]", "magnitude"},
+           Case{"faults", "[{type: meteor, start_s: 1, duration_s: 1}]", "faults[0].type"},
+           Case{"faults", "[{type: force_nan, start_s: 1}]", "faults[0]"},
+           Case{"snapshots", "[1, -2]", "snapshots"},
+       }) {
+    const std::string msg = with(k.key, k.value);
+    EXPECT_NE(msg.find(k.expect), std::string::npos) << k.key << "=" << k.value << " -> '" << msg << "'";
+    EXPECT_NE(msg.find("paper.yaml"), std::string::npos) << msg;
+  }
+}
+
+TEST(SessionConfig, FaultEntriesAreParsed) {
+  const auto c = runtime::load_session_config(
+      kScenario, {{"faults", "[{type: force_spike, start_s: 20, duration_s: 0.01, magnitude: 30},"
+                             " {type: rf_dropout, start_s: 60, duration_s: 0.5}]"}});
+  ASSERT_EQ(c.faults.size(), 2u);
+  EXPECT_EQ(c.faults[0].type, runtime::FaultType::force_spike);
+  EXPECT_DOUBLE_EQ(c.faults[0].magnitude, 30.0);
+  EXPECT_EQ(c.faults[1].type, runtime::FaultType::rf_dropout);
+  EXPECT_DOUBLE_EQ(c.faults[1].start_s, 60.0);
+}
+
+TEST(SessionConfig, MissingFileAndBadYamlAreNamed) {
+  const std::string missing = error_of([] { (void)runtime::load_session_config("/nonexistent/s.yaml"); });
+  EXPECT_NE(missing.find("/nonexistent/s.yaml"), std::string::npos);
+  const std::string syntax = error_of([] { (void)runtime::parse_session_config("a: [1, 2", "inline.yaml", "."); });
+  EXPECT_NE(syntax.find("inline.yaml"), std::string::npos);
+  EXPECT_NE(syntax.find("not valid YAML"), std::string::npos);
+}
