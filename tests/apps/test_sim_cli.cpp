@@ -120,3 +120,19 @@ TEST(SimCli, SecondRobotRunsTheSameScenario) {
   EXPECT_EQ(s["robot"], "ur5e");
   EXPECT_LT(s["force_rms_error_N"]["palpation"].get<double>(), 0.35);
 }
+
+TEST(SimCli, SigintEndsTheRunThroughAControlledStopWithACompleteFolder) {
+  const test::TempDir d("sim-sigint");
+  const fs::path out = d.path() / "run";
+  // Paced in real time so that the signal lands inside the timeline.
+  const auto r = test::run_palpa("sim --scenario " + kScenario + " --realtime --no-figures --out " + out.string() +
+                                 " & pid=$!; sleep 8; kill -INT $pid; wait $pid; echo \"exit=$?\"");
+  EXPECT_NE(r.output.find("exit=130"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("interrupted"), std::string::npos) << r.output;
+  const auto csv = test::read_csv(out / "telemetry.csv");
+  EXPECT_GT(csv.rows.size(), 10u);   // the rows up to the stop are all there
+  EXPECT_LT(csv.rows.size(), 800u);  // and it stopped well before the end
+  const auto s = summary(out);
+  EXPECT_TRUE(s.contains("force_rms_error_N"));
+  EXPECT_TRUE(fs::exists(out / "report.md"));
+}

@@ -1,6 +1,7 @@
 #include "palpa/runtime/session.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -240,6 +241,13 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     cfg.duration_s = std::min(cfg.duration_s, *opt.duration_s);
   }
+  if (!cfg.faults.empty()) {
+    // Accepted by the loader (the format is settled) but not acted on yet: say
+    // so rather than run a session that silently ignores them.
+    throw io::ConfigError(fmt::format("{}: key 'faults' lists {} fault(s): fault injection in the simulated "
+                                      "backends is not implemented yet; remove the list",
+                                      cfg.source.string(), cfg.faults.size()));
+  }
   const double rate_hz = cfg.controller.palpation.rate_hz;
   const double dt = 1.0 / rate_hz;
   const std::filesystem::path out = opt.out_dir;
@@ -380,7 +388,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   std::uint64_t last_frame_id = 0;
   double roi_u_job = roi_u0, roi_v_job = roi_v0, roi_w_lines = 0, roi_h_samples = 0;
   bool snapshot_job = false;
-  std::string snapshot_label;
+  std::string_view snapshot_label;
   double snapshot_t = 0.0;
   double stage_ref_strain = 0.0;
   bool stage_has_output = false;
@@ -495,8 +503,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const long log_every = opt.log_every_tick ? 1 : std::max(1L, std::lround(cfg.log_period_s * rate_hz));
   std::vector<SessionTelemetry> rows;
   rows.reserve(static_cast<std::size_t>(timeline_ticks / log_every + 2));
-  std::vector<std::string> mode_log;
-  std::vector<std::string> fault_log;
+  // Events are kept in fixed storage during the loop (the mode machine's own
+  // log, this array) and formatted after it: no allocation per tick.
+  struct FaultEvent {
+    double t_s = 0.0;
+    Fault fault = Fault::none;
+  };
+  std::array<FaultEvent, 64> fault_events{};
+  std::size_t n_faults = 0;
 
   // ---- calibration (probe in the air, static poses) ---------------------------
   const auto wall0 = WallClock::now();
@@ -617,7 +631,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         if (next_snapshot < snap_times.size() && t >= snap_times[next_snapshot]) {
           snapshot_job = true;
           snapshot_t = t;
-          snapshot_label = std::string(to_string(modes.mode()));
+          snapshot_label = to_string(modes.mode());
           roi_w_lines = modes.mode() == Mode::haptic_feedback ? renderer.probe().roi_lines() * grid.spacing[0] : 0.0;
           roi_h_samples = renderer.probe().roi_samples() * grid.spacing[1];
           roi_u_job = renderer.last().roi_u;
@@ -676,12 +690,6 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         renderer.start(roi_u0, roi_v0);
       }
     }
-    if (mr.accepted || mr.refusal != Refusal::none) {
-      const auto& rec = modes.record(modes.log_size() - 1);
-      mode_log.push_back(fmt::format("t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
-                                     to_string(rec.event),
-                                     rec.refusal == Refusal::none ? "" : fmt::format(", refused: {}", to_string(rec.refusal))));
-    }
 
     double K = cfg.controller.palpation.contact_stiffness_N_per_m;
     if (cfg.online_stiffness && ctrl.engaged() && std::isfinite(f_meas)) {
@@ -711,8 +719,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     if (so.safe_stop && modes.mode() != Mode::safe_stop) {
       (void)modes.request(t, ModeEvent::fault, in_contact);
       ctrl.disengage();
-      fault_log.push_back(fmt::format("t = {:.3f} s: {} -> safe_stop", t, to_string(so.fault)));
-      mode_log.push_back(fmt::format("t = {:.3f} s: -> safe_stop (fault: {})", t, to_string(so.fault)));
+      if (n_faults < fault_events.size()) {
+        fault_events[n_faults++] = {t, so.fault};
+      }
     }
     (void)robot.write(clock, so.v_cp);
 
@@ -848,8 +857,16 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       d.phases.push_back({phase_of(cur, osc), start, rows.back().control.t_s});
     }
   }
-  d.mode_log = mode_log;
-  d.faults = fault_log;
+  for (std::size_t i = 0; i < modes.log_size(); ++i) {
+    const ModeRecord& rec = modes.record(i);
+    d.mode_log.push_back(fmt::format("t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
+                                     to_string(rec.event),
+                                     rec.refusal == Refusal::none ? ""
+                                                                  : fmt::format(", refused: {}", to_string(rec.refusal))));
+  }
+  for (std::size_t i = 0; i < n_faults; ++i) {
+    d.faults.push_back(fmt::format("t = {:.3f} s: {} -> safe_stop", fault_events[i].t_s, to_string(fault_events[i].fault)));
+  }
   d.snapshots = snapshots;
   d.notes.push_back(fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s (not logged)",
                                 calib.samples, clock0));

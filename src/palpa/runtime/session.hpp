@@ -27,6 +27,11 @@
 /// `realtime` also paces every tick against the wall clock (and counts the
 /// ticks that start late as overruns for the supervisor).
 ///
+/// Allocation: the control and haptic steps of a tick allocate nothing
+/// (rows go to storage reserved for the whole run, events to fixed arrays,
+/// all formatted after the loop). The simulated world is not product code:
+/// its FEM re-solve, when the probe has moved, allocates a new solution.
+///
 /// Start-up: gravity/bias calibration (probe in the air, static poses), not
 /// logged; the timeline (t = 0 in telemetry) starts after it.
 

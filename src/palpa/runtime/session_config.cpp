@@ -288,17 +288,6 @@ std::vector<double> SessionConfig::handler_stops_s() const {
 }
 
 void SessionConfig::validate() const {
-  try {
-    controller.validate();
-    supervisor.validate();
-    hand.validate();
-    renderer.validate();
-    stiffness.validate();
-    stiffness_estimator.validate();
-    robot.dls.validate();
-  } catch (const std::invalid_argument& e) {
-    throw io::ConfigError(source.string() + ": " + e.what());
-  }
   const auto& t = timeline;
   if (!(t.teleoperation_button_s > t.palpation_start_s)) {
     fail_cfg(*this, "operator.teleoperation_button_s", t.teleoperation_button_s,
@@ -334,6 +323,18 @@ void SessionConfig::validate() const {
   }
   if (robot.urdf.empty()) {
     io::config_fail(source.string(), "robot.urdf", "(absent)", "the robot's URDF file");
+  }
+  // The params structs' own checks (named by struct key) after the file-key checks above.
+  try {
+    controller.validate();
+    supervisor.validate();
+    hand.validate();
+    renderer.validate();
+    stiffness.validate();
+    stiffness_estimator.validate();
+    robot.dls.validate();
+  } catch (const std::invalid_argument& e) {
+    throw io::ConfigError(source.string() + ": " + e.what());
   }
 }
 
