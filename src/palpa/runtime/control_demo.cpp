@@ -5,7 +5,9 @@
 #include <numbers>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
+#include "palpa/runtime/session_metrics.hpp"
 #include "palpa/runtime/telemetry.hpp"
 
 namespace palpa::runtime {
@@ -15,10 +17,6 @@ using geometry::Matrix4;
 using geometry::Vector3;
 
 namespace {
-// Fraction of ‖e_te‖ at a handler stop that counts as converged (the
-// paper's "fast convergence (~0.5 s)" read as the 5 % settling time).
-constexpr double kConvergedFraction = 0.05;
-
 double raised_cosine(double t, double t0, double t1) noexcept {
   if (t <= t0) {
     return 0.0;
@@ -114,15 +112,15 @@ ControlDemoSummary run_control_demo(const ControlDemoParams& params, std::ostrea
   ControlDemoSummary summary;
   double sum_sq = 0.0;
   int n_osc = 0;
-  // Convergence bookkeeping: after each segment's end, the time until
-  // ‖e_te‖ falls under 5 % of its value at that instant.
+  // Convergence after each segment's end, judged as in a full session
+  // (MetricsParams' defaults: 5 % of ‖e_te‖ at the stop).
+  const MetricsParams metrics_defaults;
   std::vector<double> stops;
   for (const auto& s : params.handler_script) {
     stops.push_back(s.end_s);
   }
-  std::size_t next_stop = 0;
-  double stop_t = -1.0;
-  double stop_err = 0.0;
+  ConvergenceDetector convergence(std::move(stops), metrics_defaults.converged_fraction,
+                                  metrics_defaults.min_error_at_stop);
 
   write_control_header(csv);
   csv << '\n';
@@ -155,20 +153,12 @@ ControlDemoSummary run_control_demo(const ControlDemoParams& params, std::ostrea
     if (out.teleoperation_active) {
       summary.max_vy_deviation_m_per_s =
           std::max(summary.max_vy_deviation_m_per_s, std::abs(out.v_p(1) - out.v_f(1)));
-      const double err = out.e_te.norm();
-      if (next_stop < stops.size() && t >= stops[next_stop]) {
-        stop_t = t;
-        stop_err = err;
-        ++next_stop;
-      }
-      if (stop_t >= 0.0 && err < kConvergedFraction * stop_err) {
-        summary.teleop_convergence_s.push_back(t - stop_t);
-        stop_t = -1.0;
-      }
     }
+    convergence.feed(t, out.teleoperation_active, out.e_te.norm());
     br_M_cp = br_M_cp * geometry::exp_twist(out.v_p, dt); // ideal velocity-controlled probe
   }
   summary.ticks = ticks;
+  summary.teleop_convergence_s = convergence.times_s();
   summary.force_rms_error_N = n_osc > 0 ? std::sqrt(sum_sq / n_osc) : 0.0;
   return summary;
 }
