@@ -180,7 +180,8 @@ bool phase_range(const std::vector<PhaseWindow>& phases, Phase phase, double& st
 std::string six_columns_multiplot(std::string_view prefix, std::string_view lin_label, std::string_view ang_label,
                                   std::string_view what) {
   // Translational and angular parts have different units: one panel each.
-  std::string s = "set multiplot layout 2,1\n";
+  // Fixed margins so both panels share one time axis whatever the tick labels.
+  std::string s = "set multiplot layout 2,1\nset lmargin at screen 0.08\nset rmargin at screen 0.80\n";
   s += fmt::format("set ylabel '{}'\n", lin_label);
   s += fmt::format("plot 'telemetry.csv' using 't':'{0}0' with lines title '{0}0 ({1} x)', \\\n"
                    "     '' using 't':'{0}1' with lines title '{0}1 ({1} y)', \\\n"
@@ -566,6 +567,7 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
     s += "set ylabel 'rendered force haptic_fz (N)'\n"
          "set y2label 'ROI position'\n"
          "set y2tics\n"
+         "set key outside top center horizontal\n" // the right margin holds the y2 axis
          "set ytics nomirror\n"
          "plot 'telemetry.csv' using 't':'haptic_fz' axes x1y1 with lines lw 2 title 'haptic_fz', \\\n"
          "     '' using 't':'roi_u' axes x1y2 with lines title 'roi_u', \\\n"
@@ -577,6 +579,8 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
     std::string s = gnuplot_preamble("Haptic force per path position over the repetitions (Fig. 9)",
                                      "fig9_haptic_positions.png");
     s += "set xlabel 'path position'\n"
+         "set offsets 1, 1, graph 0.05, graph 0.05\n" // keep the first and last error bars off the frame
+
          "set ylabel 'rendered force (N)'\n"
          "plot 'haptic_positions.csv' using 'position':'mean':'q1':'q3' with yerrorbars pt 7 ps 0.6 "
          "title 'mean, bars Q1..Q3', \\\n"
