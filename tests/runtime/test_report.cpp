@@ -4,8 +4,8 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <sstream>
 #include <string>
@@ -167,7 +167,9 @@ void write_synthetic_telemetry(const fs::path& file, bool with_haptic_columns = 
   }
 }
 
-bool gnuplot_available() { return std::system("gnuplot --version > /dev/null 2>&1") == 0; }
+bool gnuplot_available() {
+  return std::system("gnuplot --version > /dev/null 2>&1") == 0;
+}
 
 std::string error_of(const std::function<void()>& f) {
   try {
@@ -278,12 +280,12 @@ TEST(Report, MarkdownContainsTheNumbers) {
   const auto has = [&md](const std::string& s) { return md.find(s) != std::string::npos; };
   EXPECT_TRUE(has("scenarios/paper.yaml"));
   EXPECT_TRUE(has("viper_s850"));
-  EXPECT_TRUE(has("| approach | 3 | 1.732 | 2 |")) << md;       // RMS sqrt(3), max 2
-  EXPECT_TRUE(has("| teleoperation | 0 | n/a | n/a |")) << md;   // no sample
-  EXPECT_TRUE(has("| 1 | 0.01 | 0.5 |")) << md;                  // stop 1: ln(20)/6 ≈ 0.499 → 0.5
-  EXPECT_TRUE(has("| 3 | 0.01 | did not converge |")) << md;    // stop 2
-  EXPECT_TRUE(has("Maximum SD: 4.509 N at position 1")) << md;   // sqrt(61/3)
-  EXPECT_TRUE(has("0.21 N"));                                    // the paper's value
+  EXPECT_TRUE(has("| approach | 3 | 1.732 | 2 |")) << md;      // RMS sqrt(3), max 2
+  EXPECT_TRUE(has("| teleoperation | 0 | n/a | n/a |")) << md; // no sample
+  EXPECT_TRUE(has("| 1 | 0.01 | 0.5 |")) << md;                // stop 1: ln(20)/6 ≈ 0.499 → 0.5
+  EXPECT_TRUE(has("| 3 | 0.01 | did not converge |")) << md;   // stop 2
+  EXPECT_TRUE(has("Maximum SD: 4.509 N at position 1")) << md; // sqrt(61/3)
+  EXPECT_TRUE(has("0.21 N"));                                  // the paper's value
   EXPECT_TRUE(has("| 1 | 4 | 13.5 | 10.75 | 14.75 | 4 | 4.509 |")) << md;
   EXPECT_TRUE(has("SNRe: 3.75"));
   EXPECT_TRUE(has("CNRe: 17.25 dB"));
@@ -321,8 +323,9 @@ TEST(Report, FiguresRenderFromTelemetry) {
   write_synthetic_telemetry(dir.path() / "telemetry.csv");
   runtime::write_haptic_positions_csv(dir.path() / "haptic_positions.csv", make_metrics().haptic());
   const auto figs = runtime::write_figures(dir.path(), make_data());
-  const std::vector<std::string> expected = {"fig6_force.png", "fig6_velocities.png", "fig6_teleop_errors.png",
-                                             "fig7_haptic_force.png", "fig9_haptic_positions.png"};
+  const std::vector<std::string> expected = {"fig6_force.png", "fig6_velocities.png",
+                                             "fig6_teleop_errors.png", "fig7_haptic_force.png",
+                                             "fig9_haptic_positions.png"};
   EXPECT_EQ(figs, expected);
   const std::string png_signature = "\x89PNG\r\n\x1a\n";
   for (const std::string& f : figs) {

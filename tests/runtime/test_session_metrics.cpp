@@ -150,7 +150,8 @@ TEST(ConvergenceDetector, TeleoperationEndingOrInactiveStops) {
     // Teleoperation from 0.5 s to 1.2 s (stop 1 cut short), again from 2.5 s
     // (stop 2 passes while inactive: skipped; stop 3 measured).
     const bool active = (t >= 0.5 && t < 1.2) || t >= 2.5;
-    const double e = t >= 3.0 ? 0.01 * std::exp(-6.0 * (t - 3.0)) : 0.01 * std::exp(-0.1 * std::max(t - 1.0, 0.0));
+    const double e =
+        t >= 3.0 ? 0.01 * std::exp(-6.0 * (t - 3.0)) : 0.01 * std::exp(-0.1 * std::max(t - 1.0, 0.0));
     d.feed(t, active, e);
   }
   EXPECT_EQ(d.skipped(), 1);
@@ -293,7 +294,8 @@ TEST(MetricsParams, ValidateRejectsBadValuesByKey) {
   EXPECT_NE(validate_message(p).find("metrics.min_error_at_stop"), std::string::npos);
   p = {};
   p.handler_stop_s = {2.0, 1.0};
-  EXPECT_NE(validate_message(p).find("metrics.handler_stop_s[1] = 1.0"), std::string::npos) << validate_message(p);
+  EXPECT_NE(validate_message(p).find("metrics.handler_stop_s[1] = 1.0"), std::string::npos)
+      << validate_message(p);
   p = {};
   p.handler_stop_s = {kNaN};
   EXPECT_NE(validate_message(p).find("metrics.handler_stop_s[0]"), std::string::npos);

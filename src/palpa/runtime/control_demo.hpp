@@ -49,9 +49,9 @@ struct ControlDemoParams {
 
 struct ControlDemoSummary {
   int ticks = 0;
-  double force_rms_error_N = 0.0;           ///< during the oscillation
-  double force_max_error_N = 0.0;           ///< during the oscillation
-  double max_vy_deviation_m_per_s = 0.0;    ///< max |vp_y − v_f_y| while teleoperating
+  double force_rms_error_N = 0.0;        ///< during the oscillation
+  double force_max_error_N = 0.0;        ///< during the oscillation
+  double max_vy_deviation_m_per_s = 0.0; ///< max |vp_y − v_f_y| while teleoperating
   /// After each handler stop: time to 5 % of ‖e_te‖ (runtime::ConvergenceDetector;
   /// NaN = did not converge before the next stop or the end).
   std::vector<double> teleop_convergence_s;

@@ -36,7 +36,8 @@ constexpr std::array<Phase, kPhaseCount> kPhases = {Phase::approach, Phase::palp
 std::ofstream open_for_writing(const fs::path& file) {
   std::ofstream os(file);
   if (!os) {
-    throw std::runtime_error("report: cannot open " + file.string() + " for writing: " + std::strerror(errno));
+    throw std::runtime_error("report: cannot open " + file.string() +
+                             " for writing: " + std::strerror(errno));
   }
   return os;
 }
@@ -49,7 +50,9 @@ void finish(std::ofstream& os, const fs::path& file) {
 }
 
 /// JSON number, or null for NaN/inf (JSON has no NaN; null reads back as "unknown").
-Json num(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+Json num(double v) {
+  return std::isfinite(v) ? Json(v) : Json(nullptr);
+}
 
 /// Markdown number with `digits` significant digits, "n/a" when unknown.
 std::string md(double v, int digits = 4) {
@@ -67,7 +70,8 @@ std::vector<std::string> split_csv_line(std::string_view line) {
   std::size_t start = 0;
   while (true) {
     const std::size_t comma = line.find(',', start);
-    out.emplace_back(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    out.emplace_back(
+        line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
     if (comma == std::string_view::npos) {
       return out;
     }
@@ -130,16 +134,17 @@ bool haptic_positions_plottable(const fs::path& file) {
 // gnuplot
 
 std::string gnuplot_preamble(std::string_view title, std::string_view png) {
-  return fmt::format("# {} -- written by palpa (runtime/report.cpp).\n"
-                     "# Re-render in this folder with: gnuplot <this file>\n"
-                     "set terminal {}\n"
-                     "set output '{}'\n"
-                     "set datafile separator ','\n" // empty fields (path_index outside the path) read as missing
-                     "set grid\n"
-                     "set key outside right top\n"
-                     "set title '{}'\n"
-                     "set xlabel 't (s)'\n",
-                     title, kTerminal, png, title);
+  return fmt::format(
+      "# {} -- written by palpa (runtime/report.cpp).\n"
+      "# Re-render in this folder with: gnuplot <this file>\n"
+      "set terminal {}\n"
+      "set output '{}'\n"
+      "set datafile separator ','\n" // empty fields (path_index outside the path) read as missing
+      "set grid\n"
+      "set key outside right top\n"
+      "set title '{}'\n"
+      "set xlabel 't (s)'\n",
+      title, kTerminal, png, title);
 }
 
 /// Shaded, labelled phase windows behind the curves (Fig. 6's strips).
@@ -177,8 +182,8 @@ bool phase_range(const std::vector<PhaseWindow>& phases, Phase phase, double& st
   return any;
 }
 
-std::string six_columns_multiplot(std::string_view prefix, std::string_view lin_label, std::string_view ang_label,
-                                  std::string_view what) {
+std::string six_columns_multiplot(std::string_view prefix, std::string_view lin_label,
+                                  std::string_view ang_label, std::string_view what) {
   // Translational and angular parts have different units: one panel each.
   // Fixed margins so both panels share one time axis whatever the tick labels.
   std::string s = "set multiplot layout 2,1\nset lmargin at screen 0.08\nset rmargin at screen 0.80\n";
@@ -223,7 +228,8 @@ void run_gnuplot(const fs::path& run_dir, const std::string& script) {
   posix_spawn_file_actions_destroy(&actions);
   if (rc != 0) {
     throw std::runtime_error("report: cannot run gnuplot for " + (run_dir / script).string() + ": " +
-                             std::strerror(rc) + (rc == ENOENT ? " (gnuplot not on PATH; install gnuplot-nox)" : ""));
+                             std::strerror(rc) +
+                             (rc == ENOENT ? " (gnuplot not on PATH; install gnuplot-nox)" : ""));
   }
   int status = 0;
   while (waitpid(pid, &status, 0) < 0) {
@@ -363,9 +369,10 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
                    md(d.lambda_te_per_s)));
   line(fmt::format("- Contact stiffness: {} (configured {} N/m, final {} N/m)", d.stiffness_mode,
                    md(d.stiffness_configured_N_per_m), md(d.stiffness_final_N_per_m)));
-  line(fmt::format("- Gravity/bias calibration: {} poses, mass {} kg, CoM ({}, {}, {}) m, force residual {} N",
-                   d.calib_poses, md(d.calib_mass_kg), md(d.calib_com_m[0]), md(d.calib_com_m[1]),
-                   md(d.calib_com_m[2]), md(d.calib_force_residual_N)));
+  line(
+      fmt::format("- Gravity/bias calibration: {} poses, mass {} kg, CoM ({}, {}, {}) m, force residual {} N",
+                  d.calib_poses, md(d.calib_mass_kg), md(d.calib_com_m[0]), md(d.calib_com_m[1]),
+                  md(d.calib_com_m[2]), md(d.calib_force_residual_N)));
   for (const std::string& n : d.notes) {
     line("- " + n);
   }
@@ -408,7 +415,8 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
     line("|---:|---:|---:|");
     for (const auto& s : stops) {
       line(fmt::format("| {} | {} | {} |", md(s.stop_s, 6), md(s.error_at_stop),
-                       std::isfinite(s.convergence_s) ? md(s.convergence_s) : std::string("did not converge")));
+                       std::isfinite(s.convergence_s) ? md(s.convergence_s)
+                                                      : std::string("did not converge")));
     }
   }
   if (m.convergence().skipped() > 0) {
@@ -440,7 +448,7 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
 
   line("## Elastogram quality");
   line("");
-  line(fmt::format("Against the simulator's true strain over {} scored frames ({} RF frames in all):", 
+  line(fmt::format("Against the simulator's true strain over {} scored frames ({} RF frames in all):",
                    d.elasto_frames_scored, d.rf_frames));
   line("");
   line(fmt::format("- SNRe: {}", md(d.snre)));
@@ -502,8 +510,8 @@ void write_haptic_positions_csv(const fs::path& file, const HapticStats& h) {
   std::string s = "position,mean,q1,q3,iqr,sd,repetitions\n";
   for (std::size_t i = 0; i < h.positions.size(); ++i) {
     const PositionStats& p = h.positions[i];
-    s += fmt::format("{},{},{},{},{},{},{}\n", i, field(p.mean_N), field(p.q1_N), field(p.q3_N), field(p.iqr_N),
-                     field(p.sd_N), p.repetitions);
+    s += fmt::format("{},{},{},{},{},{},{}\n", i, field(p.mean_N), field(p.q1_N), field(p.q3_N),
+                     field(p.iqr_N), field(p.sd_N), p.repetitions);
   }
   std::ofstream os = open_for_writing(file);
   os << s;
@@ -542,7 +550,8 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
   }
   // Fig. 6b: probe velocity v_p (Eq. 11).
   {
-    require_columns(telemetry, header, {"t", "vp_0", "vp_1", "vp_2", "vp_3", "vp_4", "vp_5"}, "fig6_velocities");
+    require_columns(telemetry, header, {"t", "vp_0", "vp_1", "vp_2", "vp_3", "vp_4", "vp_5"},
+                    "fig6_velocities");
     std::string s = gnuplot_preamble("Probe velocity v_p (Fig. 6b)", "fig6_velocities.png");
     s += phase_objects(d.phases);
     s += six_columns_multiplot("vp_", "v (m/s)", "ω (rad/s)", "v_p");
@@ -562,7 +571,8 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
   // Fig. 7: rendered force while the ROI moves along the path.
   if (phase_range(d.phases, Phase::haptic_feedback, t0, t1)) {
     require_columns(telemetry, header, {"t", "haptic_fz", "roi_u", "roi_v"}, "fig7_haptic_force");
-    std::string s = gnuplot_preamble("Haptic feedback force and ROI position (Fig. 7)", "fig7_haptic_force.png");
+    std::string s =
+        gnuplot_preamble("Haptic feedback force and ROI position (Fig. 7)", "fig7_haptic_force.png");
     s += fmt::format("set xrange [{:.9g}:{:.9g}]\n", t0, t1);
     s += "set ylabel 'rendered force haptic_fz (N)'\n"
          "set y2label 'ROI position'\n"

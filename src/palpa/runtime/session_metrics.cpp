@@ -43,8 +43,8 @@ void MetricsParams::validate() const {
   }
   require(std::isfinite(converged_fraction) && converged_fraction > 0.0 && converged_fraction < 1.0,
           "converged_fraction", converged_fraction, "a fraction in (0, 1)");
-  require(std::isfinite(min_error_at_stop) && min_error_at_stop >= 0.0, "min_error_at_stop", min_error_at_stop,
-          "an error norm >= 0");
+  require(std::isfinite(min_error_at_stop) && min_error_at_stop >= 0.0, "min_error_at_stop",
+          min_error_at_stop, "an error norm >= 0");
   require(path_positions >= 1, "path_positions", path_positions, "at least 1 position");
   require(repetitions >= 1, "repetitions", repetitions, "at least 1 repetition");
   require(static_cast<double>(path_positions) * static_cast<double>(repetitions) <= kMaxHapticCells,
@@ -129,8 +129,7 @@ int ConvergenceDetector::skipped() const noexcept {
 // SessionMetrics
 
 SessionMetrics::SessionMetrics(const MetricsParams& p)
-    : params_(validated(p)),
-      convergence_(p.handler_stop_s, p.converged_fraction, p.min_error_at_stop),
+    : params_(validated(p)), convergence_(p.handler_stop_s, p.converged_fraction, p.min_error_at_stop),
       cells_(static_cast<std::size_t>(p.path_positions) * static_cast<std::size_t>(p.repetitions)) {}
 
 void SessionMetrics::force_sample(Phase phase, double e_f_N) noexcept {
@@ -181,7 +180,9 @@ ForceErrorStats SessionMetrics::force(Phase p) const noexcept {
   return s;
 }
 
-std::vector<double> SessionMetrics::teleop_convergence_s() const { return convergence_.times_s(); }
+std::vector<double> SessionMetrics::teleop_convergence_s() const {
+  return convergence_.times_s();
+}
 
 double quantile_type7(const std::vector<double>& sorted, double p) noexcept {
   if (sorted.empty()) {
@@ -198,9 +199,6 @@ HapticStats SessionMetrics::haptic() const {
   const auto R = static_cast<std::size_t>(params_.repetitions);
   HapticStats h;
   h.positions.reserve(P);
-  h.max_sd_N = kNaN;
-  h.max_sd_position = -1;
-  h.complete_repetitions = 0;
 
   std::vector<double> values; // cell means of one position, one per repetition
   values.reserve(R);
@@ -212,7 +210,8 @@ HapticStats SessionMetrics::haptic() const {
         values.push_back(c.sum_N / static_cast<double>(c.n));
       }
     }
-    PositionStats s{kNaN, kNaN, kNaN, kNaN, kNaN, static_cast<int>(values.size())};
+    PositionStats s;
+    s.repetitions = static_cast<int>(values.size());
     if (!values.empty()) {
       const double n = static_cast<double>(values.size());
       double sum = 0.0;

@@ -112,19 +112,19 @@ private:
 /// Fan type 7, R's and NumPy's default): Q(p) = x[⌊h⌋] + (h − ⌊h⌋)(x[⌊h⌋+1] − x[⌊h⌋]),
 /// h = (n − 1) p on the sorted values, 0-based. All NaN when n = 0.
 struct PositionStats {
-  double mean_N;
-  double q1_N;
-  double q3_N;
-  double iqr_N; ///< q3 − q1
-  double sd_N;
-  int repetitions; ///< repetitions with at least one sample at this position
+  double mean_N = std::numeric_limits<double>::quiet_NaN();
+  double q1_N = std::numeric_limits<double>::quiet_NaN();
+  double q3_N = std::numeric_limits<double>::quiet_NaN();
+  double iqr_N = std::numeric_limits<double>::quiet_NaN(); ///< q3 − q1
+  double sd_N = std::numeric_limits<double>::quiet_NaN();
+  int repetitions = 0; ///< repetitions with at least one sample at this position
 };
 
 struct HapticStats {
-  std::vector<PositionStats> positions; ///< index = path index (0-based, as logged)
-  double max_sd_N;                      ///< over positions with ≥ 2 repetitions; NaN if none
-  int max_sd_position;                  ///< its path index, −1 if none
-  int complete_repetitions;             ///< repetitions with a sample at every position
+  std::vector<PositionStats> positions;                       ///< index = path index (0-based, as logged)
+  double max_sd_N = std::numeric_limits<double>::quiet_NaN(); ///< over positions with ≥ 2 repetitions
+  int max_sd_position = -1;                                   ///< its path index, −1 if none
+  int complete_repetitions = 0;                               ///< repetitions with a sample at every position
 };
 
 class SessionMetrics final {
