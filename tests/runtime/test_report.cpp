@@ -337,6 +337,23 @@ TEST(Report, FiguresRenderFromTelemetry) {
   }
 }
 
+TEST(Report, FiguresFromARelativeRunDir) {
+  if (!gnuplot_available()) {
+    GTEST_SKIP() << "gnuplot not on PATH (install gnuplot-nox)";
+  }
+  const TempDir dir;
+  fs::create_directories(dir.path() / "run");
+  write_synthetic_telemetry(dir.path() / "run" / "telemetry.csv");
+  const fs::path cwd = fs::current_path();
+  fs::current_path(dir.path());
+  std::vector<std::string> figs;
+  const std::string msg = error_of([&] { figs = runtime::write_figures("run", make_data()); });
+  fs::current_path(cwd);
+  EXPECT_EQ(msg, "");
+  EXPECT_EQ(figs.size(), 4u); // no haptic_positions.csv: no fig9
+  EXPECT_TRUE(fs::exists(dir.path() / "run" / "fig6_force.png"));
+}
+
 TEST(Report, FiguresWithoutDataAreNotMade) {
   if (!gnuplot_available()) {
     GTEST_SKIP() << "gnuplot not on PATH (install gnuplot-nox)";

@@ -211,7 +211,9 @@ std::string read_text(const fs::path& file) {
 
 /// Runs `gnuplot <script>` with run_dir as working directory (the scripts
 /// name their data relative to it); throws naming the script on failure.
-void run_gnuplot(const fs::path& run_dir, const std::string& script) {
+void run_gnuplot(const fs::path& run_dir_given, const std::string& script) {
+  // Absolute: the child opens the log after its chdir.
+  const fs::path run_dir = fs::absolute(run_dir_given);
   const fs::path log = run_dir / (script + ".stderr");
   const std::string dir = run_dir.string();
   const std::string log_s = log.string();
@@ -244,7 +246,6 @@ void run_gnuplot(const fs::path& run_dir, const std::string& script) {
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) {
     return;
   }
-  // A spawned child that cannot exec reports 127 (glibc), e.g. a failed chdir.
   const std::string how = WIFEXITED(status) ? "exit status " + std::to_string(WEXITSTATUS(status))
                                             : "signal " + std::to_string(WTERMSIG(status));
   throw std::runtime_error("report: gnuplot failed on " + (run_dir / script).string() + " (" + how +
