@@ -129,14 +129,14 @@ runtime::ReportData make_data() {
 
 /// A telemetry.csv as the session writes it: the control columns, then the
 /// session's own; path_index/repetition empty outside the haptic path.
-void write_synthetic_telemetry(const fs::path& file, bool with_haptic_columns = true) {
+void write_synthetic_telemetry(const fs::path& file, bool with_haptic_columns = true, int rows = 400) {
   std::ofstream os(file);
   runtime::write_control_header(os);
   if (with_haptic_columns) {
     os << ",roi_u,roi_v,strain_roi,k_rendered,haptic_fz,frame_id,path_index,repetition,f_true,fault";
   }
   os << '\n';
-  for (int k = 0; k < 400; ++k) {
+  for (int k = 0; k < rows; ++k) {
     const double t = k * 1e-3;
     const char* mode = t < 0.2 ? "palpation" : (t < 0.3 ? "teleoperation" : "haptic_feedback");
     const double f_des = 5.0 + 1.5 * std::sin(2.0 * 3.14159 * t / 0.1);
@@ -364,6 +364,37 @@ TEST(Report, FiguresWithoutDataAreNotMade) {
   d.phases = {{Phase::palpation, 0.0, 0.4}}; // no teleoperation, no haptic phase
   const auto figs = runtime::write_figures(dir.path(), d);
   EXPECT_EQ(figs, (std::vector<std::string>{"fig6_force.png", "fig6_velocities.png"}));
+}
+
+// Long runs are decimated in the scripts (gnuplot `every N`) so that each
+// curve has at most 20 000 points; a window plot counts only its rows.
+TEST(Report, LongTelemetryIsDecimatedPerWindow) {
+  const TempDir dir;
+  write_synthetic_telemetry(dir.path() / "telemetry.csv", true, 60000); // 60 s at 1 kHz
+  auto d = make_data();
+  d.phases = {{Phase::palpation, 0.0, 20.0},
+              {Phase::teleoperation, 20.0, 30.0},
+              {Phase::haptic_feedback, 30.0, 60.0}};
+  // A stand-in gnuplot that only creates the PNG each script names, to read the scripts fast.
+  const fs::path bin = dir.path() / "bin";
+  fs::create_directories(bin);
+  {
+    std::ofstream fake(bin / "gnuplot");
+    fake << "#!/bin/sh\nout=$(sed -n \"s/^set output '\\(.*\\)'$/\\1/p\" \"$1\")\nprintf fake > \"$out\"\n";
+  }
+  fs::permissions(bin / "gnuplot", fs::perms::owner_all);
+  const ScopedPath path(bin.string() + ":/usr/bin:/bin");
+  const auto figs = runtime::write_figures(dir.path(), d);
+  ASSERT_EQ(figs.size(), 4u);
+  EXPECT_NE(read_file(dir.path() / "fig6_force.gp").find("EVERY = 'every 3'"),
+            std::string::npos); // 60000 rows
+  EXPECT_NE(read_file(dir.path() / "fig6_velocities.gp").find("EVERY = 'every 3'"), std::string::npos);
+  EXPECT_NE(read_file(dir.path() / "fig6_teleop_errors.gp").find("EVERY = ''"),
+            std::string::npos); // 10 000 rows
+  EXPECT_NE(read_file(dir.path() / "fig7_haptic_force.gp").find("EVERY = 'every 2'"),
+            std::string::npos); // 30 000
+  EXPECT_NE(read_file(dir.path() / "fig6_force.gp").find("'telemetry.csv' @EVERY using 't':'f_des'"),
+            std::string::npos);
 }
 
 TEST(Report, MissingTelemetryIsNamed) {

@@ -30,6 +30,11 @@ constexpr std::string_view kTelemetryFile = "telemetry.csv";
 constexpr std::string_view kHapticPositionsFile = "haptic_positions.csv";
 // One size for every figure, as the issue asks (and readable in a report).
 constexpr std::string_view kTerminal = "pngcairo size 1200,800 noenhanced font ',11'";
+// Points per curve above which rows are decimated (gnuplot `every N`): a
+// 190 s run logged at 1 kHz takes ~20 s per six-curve figure in full, and
+// 20 000 points are still ~16 per pixel column of a 1200 px plot (only
+// single-tick spikes can fall between the rows kept).
+constexpr double kMaxPointsPerCurve = 20000.0;
 constexpr std::array<Phase, kPhaseCount> kPhases = {Phase::approach, Phase::palpation, Phase::teleoperation,
                                                     Phase::haptic_feedback};
 
@@ -79,7 +84,15 @@ std::vector<std::string> split_csv_line(std::string_view line) {
   }
 }
 
-std::vector<std::string> read_csv_header(const fs::path& file) {
+struct TelemetryInfo {
+  std::vector<std::string> header;
+  long rows = 0; ///< data rows
+  double t_first_s = 0.0;
+  double t_last_s = 0.0;
+};
+
+/// Header, row count and time span of telemetry.csv (`t` is its first column).
+TelemetryInfo scan_telemetry(const fs::path& file) {
   std::ifstream is(file);
   if (!is) {
     throw std::runtime_error("report: cannot read " + file.string() + ": " + std::strerror(errno));
@@ -88,7 +101,38 @@ std::vector<std::string> read_csv_header(const fs::path& file) {
   if (!std::getline(is, line)) {
     throw std::runtime_error("report: " + file.string() + " is empty: expected a header row");
   }
-  return split_csv_line(line);
+  TelemetryInfo info;
+  info.header = split_csv_line(line);
+  if (info.header.empty() || info.header[0] != "t") {
+    throw std::runtime_error("report: " + file.string() + ": expected 't' as the first column, got '" +
+                             (info.header.empty() ? std::string() : info.header[0]) + "'");
+  }
+  while (std::getline(is, line)) {
+    if (line.empty()) {
+      continue;
+    }
+    const double t = std::strtod(line.c_str(), nullptr);
+    if (info.rows == 0) {
+      info.t_first_s = t;
+    }
+    info.t_last_s = t;
+    ++info.rows;
+  }
+  return info;
+}
+
+/// `EVERY = '...'` line: decimation so that the rows inside [t0, t1] give at
+/// most kMaxPointsPerCurve points (rows are evenly spaced in time).
+std::string every_line(const TelemetryInfo& info, double t0_s, double t1_s) {
+  const double span_s = info.t_last_s - info.t_first_s;
+  double rows_in_window = static_cast<double>(info.rows);
+  if (span_s > 0.0) {
+    const double window_s = std::min(t1_s, info.t_last_s) - std::max(t0_s, info.t_first_s);
+    rows_in_window *= std::clamp(window_s / span_s, 0.0, 1.0);
+  }
+  const long n = std::max(1L, static_cast<long>(std::ceil(rows_in_window / kMaxPointsPerCurve)));
+  return n > 1 ? fmt::format("EVERY = 'every {}' # plot every {}th row (edit to '' for all rows)\n", n, n)
+               : std::string("EVERY = '' # all rows\n");
 }
 
 void require_columns(const fs::path& file, const std::vector<std::string>& header,
@@ -188,15 +232,15 @@ std::string six_columns_multiplot(std::string_view prefix, std::string_view lin_
   // Fixed margins so both panels share one time axis whatever the tick labels.
   std::string s = "set multiplot layout 2,1\nset lmargin at screen 0.08\nset rmargin at screen 0.80\n";
   s += fmt::format("set ylabel '{}'\n", lin_label);
-  s += fmt::format("plot 'telemetry.csv' using 't':'{0}0' with lines title '{0}0 ({1} x)', \\\n"
-                   "     '' using 't':'{0}1' with lines title '{0}1 ({1} y)', \\\n"
-                   "     '' using 't':'{0}2' with lines title '{0}2 ({1} z)'\n",
+  s += fmt::format("plot 'telemetry.csv' @EVERY using 't':'{0}0' with lines title '{0}0 ({1} x)', \\\n"
+                   "     '' @EVERY using 't':'{0}1' with lines title '{0}1 ({1} y)', \\\n"
+                   "     '' @EVERY using 't':'{0}2' with lines title '{0}2 ({1} z)'\n",
                    prefix, what);
   s += "unset title\n";
   s += fmt::format("set ylabel '{}'\n", ang_label);
-  s += fmt::format("plot 'telemetry.csv' using 't':'{0}3' with lines title '{0}3 ({1} about x)', \\\n"
-                   "     '' using 't':'{0}4' with lines title '{0}4 ({1} about y)', \\\n"
-                   "     '' using 't':'{0}5' with lines title '{0}5 ({1} about z)'\n",
+  s += fmt::format("plot 'telemetry.csv' @EVERY using 't':'{0}3' with lines title '{0}3 ({1} about x)', \\\n"
+                   "     '' @EVERY using 't':'{0}4' with lines title '{0}4 ({1} about y)', \\\n"
+                   "     '' @EVERY using 't':'{0}5' with lines title '{0}5 ({1} about z)'\n",
                    prefix, what);
   s += "unset multiplot\n";
   return s;
@@ -527,7 +571,9 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
   if (!fs::exists(telemetry)) {
     throw std::runtime_error("report: " + telemetry.string() + " not found: the figures are drawn from it");
   }
-  const std::vector<std::string> header = read_csv_header(telemetry);
+  const TelemetryInfo info = scan_telemetry(telemetry);
+  const std::vector<std::string>& header = info.header;
+  const std::string every_all = every_line(info, info.t_first_s, info.t_last_s);
 
   struct Figure {
     std::string name; // without extension
@@ -539,12 +585,12 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
   {
     require_columns(telemetry, header, {"t", "f_des", "f_meas"}, "fig6_force");
     std::string s = gnuplot_preamble("Force: desired (Eq. 1) and measured (Fig. 6a)", "fig6_force.png");
-    s += phase_objects(d.phases);
+    s += every_all + phase_objects(d.phases);
     s += "set ylabel 'force along y_cp (N)'\n";
-    s += "plot 'telemetry.csv' using 't':'f_des' with lines lw 2 title 'f_des', \\\n"
-         "     '' using 't':'f_meas' with lines title 'f_meas'";
+    s += "plot 'telemetry.csv' @EVERY using 't':'f_des' with lines lw 2 title 'f_des', \\\n"
+         "     '' @EVERY using 't':'f_meas' with lines title 'f_meas'";
     if (has_column(header, "f_true")) {
-      s += ", \\\n     '' using 't':'f_true' with lines dt 2 title 'f_true (simulator)'";
+      s += ", \\\n     '' @EVERY using 't':'f_true' with lines dt 2 title 'f_true (simulator)'";
     }
     s += "\n";
     figs.push_back({"fig6_force", s});
@@ -554,7 +600,7 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
     require_columns(telemetry, header, {"t", "vp_0", "vp_1", "vp_2", "vp_3", "vp_4", "vp_5"},
                     "fig6_velocities");
     std::string s = gnuplot_preamble("Probe velocity v_p (Fig. 6b)", "fig6_velocities.png");
-    s += phase_objects(d.phases);
+    s += every_all + phase_objects(d.phases);
     s += six_columns_multiplot("vp_", "v (m/s)", "ω (rad/s)", "v_p");
     figs.push_back({"fig6_velocities", s});
   }
@@ -565,7 +611,7 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
     require_columns(telemetry, header, {"t", "ete_0", "ete_1", "ete_2", "ete_3", "ete_4", "ete_5"},
                     "fig6_teleop_errors");
     std::string s = gnuplot_preamble("Teleoperation error e_te (Fig. 6c)", "fig6_teleop_errors.png");
-    s += fmt::format("set xrange [{:.9g}:{:.9g}]\n", t0, t1);
+    s += every_line(info, t0, t1) + fmt::format("set xrange [{:.9g}:{:.9g}]\n", t0, t1);
     s += six_columns_multiplot("ete_", "translation (m)", "rotation θu (rad)", "e_te");
     figs.push_back({"fig6_teleop_errors", s});
   }
@@ -574,15 +620,15 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
     require_columns(telemetry, header, {"t", "haptic_fz", "roi_u", "roi_v"}, "fig7_haptic_force");
     std::string s =
         gnuplot_preamble("Haptic feedback force and ROI position (Fig. 7)", "fig7_haptic_force.png");
-    s += fmt::format("set xrange [{:.9g}:{:.9g}]\n", t0, t1);
+    s += every_line(info, t0, t1) + fmt::format("set xrange [{:.9g}:{:.9g}]\n", t0, t1);
     s += "set ylabel 'rendered force haptic_fz (N)'\n"
          "set y2label 'ROI position'\n"
          "set y2tics\n"
          "set key outside top center horizontal\n" // the right margin holds the y2 axis
          "set ytics nomirror\n"
-         "plot 'telemetry.csv' using 't':'haptic_fz' axes x1y1 with lines lw 2 title 'haptic_fz', \\\n"
-         "     '' using 't':'roi_u' axes x1y2 with lines title 'roi_u', \\\n"
-         "     '' using 't':'roi_v' axes x1y2 with lines title 'roi_v'\n";
+         "plot 'telemetry.csv' @EVERY using 't':'haptic_fz' axes x1y1 with lines lw 2 title 'haptic_fz', \\\n"
+         "     '' @EVERY using 't':'roi_u' axes x1y2 with lines title 'roi_u', \\\n"
+         "     '' @EVERY using 't':'roi_v' axes x1y2 with lines title 'roi_v'\n";
     figs.push_back({"fig7_haptic_force", s});
   }
   // Fig. 9: per-position mean with the interquartile range.
