@@ -622,7 +622,7 @@ std::vector<std::string> write_figures(const fs::path& run_dir, const ReportData
         gnuplot_preamble("Haptic feedback force and ROI position (Fig. 7)", "fig7_haptic_force.png");
     s += every_line(info, t0, t1) + fmt::format("set xrange [{:.9g}:{:.9g}]\n", t0, t1);
     s += "set ylabel 'rendered force haptic_fz (N)'\n"
-         "set y2label 'ROI position'\n"
+         "set y2label 'ROI centre (RF pixels: roi_u scan line, roi_v sample)'\n"
          "set y2tics\n"
          "set key outside top center horizontal\n" // the right margin holds the y2 axis
          "set ytics nomirror\n"
