@@ -125,8 +125,13 @@ TEST(SimCli, SigintEndsTheRunThroughAControlledStopWithACompleteFolder) {
   const test::TempDir d("sim-sigint");
   const fs::path out = d.path() / "run";
   // Paced in real time so that the signal lands inside the timeline.
+  // The signal is sent one second after the timeline has started (the first
+  // progress line), however long the set-up took on a loaded machine.
+  const std::string log = (d.path() / "log.txt").string();
   const auto r = test::run_palpa("sim --scenario " + kScenario + " --realtime --no-figures --out " + out.string() +
-                                 " & pid=$!; sleep 8; kill -INT $pid; wait $pid; echo \"exit=$?\"");
+                                 " > " + log + " 2>&1 & pid=$!; i=0; until grep -q 't = *0.0 s' " + log +
+                                 " || [ $i -gt 300 ]; do sleep 0.2; i=$((i+1)); done; sleep 1; kill -INT $pid; "
+                                 "wait $pid; echo \"exit=$?\"; cat " + log);
   EXPECT_NE(r.output.find("exit=130"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("interrupted"), std::string::npos) << r.output;
   const auto csv = test::read_csv(out / "telemetry.csv");

@@ -489,7 +489,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       }
       const std::string file = fmt::format("snapshots/{}_t{:06.2f}.png", snapshot_label, snapshot_t);
       elasto::write_png(out / file, img);
-      snapshots.push_back({snapshot_label, snapshot_t, file});
+      snapshots.push_back({std::string(snapshot_label), snapshot_t, file});
     }
   });
 
@@ -581,7 +581,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   long tick = 0;
   SessionTelemetry row;
   double f_true = 0.0;
-  double last_progress = 0.0;
+  double last_progress = -1e9; // a first line at t = 0
 
   for (; tick < timeline_ticks; ++tick) {
     const double t = static_cast<double>(tick) * dt;
@@ -772,7 +772,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       last_progress = t;
       const double wall = std::chrono::duration<double>(WallClock::now() - wall0).count();
       *opt.progress << fmt::format("  t = {:6.1f} s  mode {:<15}  f = {:5.2f} N  ({:.2f}x real time)\n", t,
-                                   to_string(mode), f_meas, wall > 0 ? clock / wall : 0.0);
+                                   to_string(mode), f_meas, wall > 0 ? clock / wall : 0.0)
+                   << std::flush;
     }
   }
   if (rf_pending) {
