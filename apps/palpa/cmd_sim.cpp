@@ -22,7 +22,9 @@ namespace {
 
 std::atomic<bool> g_stop{false};
 
-extern "C" void on_signal(int /*sig*/) { g_stop.store(true); }
+extern "C" void on_signal(int /*sig*/) {
+  g_stop.store(true);
+}
 
 /// The default scenario: scenarios/paper.yaml under the working folder, else
 /// next to the source tree the binary was built from.
@@ -50,8 +52,9 @@ std::filesystem::path default_out() {
 } // namespace
 
 void add_sim(CLI::App& app, CommandList& commands) {
-  auto* sub = app.add_subcommand("sim", "Closed-loop simulation of the paper's experiment (palpation, "
-                                        "teleoperation, haptic feedback) with telemetry, summary, report and figures");
+  auto* sub = app.add_subcommand(
+      "sim", "Closed-loop simulation of the paper's experiment (palpation, "
+             "teleoperation, haptic feedback) with telemetry, summary, report and figures");
   struct Options {
     std::string scenario;
     std::string out;
@@ -69,9 +72,11 @@ void add_sim(CLI::App& app, CommandList& commands) {
       ->check(CLI::PositiveNumber);
   sub->add_option("--seed", opt->seed, "Seed of every random stream (sensor noise, scatterers, RF noise)");
   sub->add_flag("--realtime", opt->realtime, "Pace the loops against the wall clock (default: lock-step)");
-  sub->add_flag("--log-every-tick", opt->log_every_tick, "Telemetry at 1 kHz (default: session.log_period_s)");
+  sub->add_flag("--log-every-tick", opt->log_every_tick,
+                "Telemetry at 1 kHz (default: session.log_period_s)");
   sub->add_flag("--no-figures", opt->no_figures, "Skip the gnuplot figures");
-  sub->add_option("--set", opt->sets, "Override a scenario key, KEY.PATH=YAML, e.g. control.f0_N=4 (repeatable)");
+  sub->add_option("--set", opt->sets,
+                  "Override a scenario key, KEY.PATH=YAML, e.g. control.f0_N=4 (repeatable)");
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);

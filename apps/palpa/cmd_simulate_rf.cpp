@@ -15,9 +15,9 @@
 
 #include "commands.hpp"
 #include "palpa/io/metaimage.hpp"
+#include "palpa/runtime/session_config.hpp"
 #include "palpa/sim/contact.hpp"
 #include "palpa/sim/rf.hpp"
-#include "palpa/runtime/session_config.hpp"
 #include "palpa/sim/scenario.hpp"
 
 namespace palpa::apps {

@@ -36,7 +36,8 @@ TEST(SimCli, DurationOutAndLogPeriod) {
 
 TEST(SimCli, LogEveryTickAndSeed) {
   const test::TempDir d("sim-tick");
-  const std::string base = "sim --scenario " + kScenario + " --duration 0.3 --no-figures --log-every-tick --out ";
+  const std::string base =
+      "sim --scenario " + kScenario + " --duration 0.3 --no-figures --log-every-tick --out ";
   ASSERT_EQ(test::run_palpa(base + (d.path() / "a").string() + " --seed 7").exit_code, 0);
   ASSERT_EQ(test::run_palpa(base + (d.path() / "b").string() + " --seed 8").exit_code, 0);
   const auto a = test::read_csv(d.path() / "a" / "telemetry.csv");
@@ -54,8 +55,9 @@ TEST(SimCli, LogEveryTickAndSeed) {
 
 TEST(SimCli, RealtimePacesAgainstTheWallClock) {
   const test::TempDir d("sim-rt");
-  const auto r = test::run_palpa("sim --scenario " + kScenario + " --duration 0.3 --no-figures --realtime --out " +
-                                 (d.path() / "run").string());
+  const auto r =
+      test::run_palpa("sim --scenario " + kScenario + " --duration 0.3 --no-figures --realtime --out " +
+                      (d.path() / "run").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("paced in real time"), std::string::npos);
   const auto s = summary(d.path() / "run");
@@ -67,9 +69,8 @@ TEST(SimCli, RealtimePacesAgainstTheWallClock) {
 TEST(SimCli, DefaultsFindThePaperScenarioAndANewRunFolder) {
   const test::TempDir d("sim-defaults");
   // From a folder without scenarios/: the scenario of the source tree, and runs/ made there.
-  const auto r = test::run_palpa("--version; cd " +
-                                 d.path().string() + " && " + std::string(PALPA_BINARY_DIR) +
-                                 "/palpa sim --duration 0.2 --no-figures");
+  const auto r = test::run_palpa("--version; cd " + d.path().string() + " && " +
+                                 std::string(PALPA_BINARY_DIR) + "/palpa sim --duration 0.2 --no-figures");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("paper.yaml"), std::string::npos) << r.output;
   int runs = 0;
@@ -95,7 +96,8 @@ TEST(SimCli, BadInputIsNamedAndExitsNonZero) {
            Case{"sim --scenario " + kScenario + " --set robot.urdf=missing.urdf" + out, "missing.urdf"},
            Case{"sim --scenario " + kScenario + " --set robot.phantom_top_center_br_m=[2.5,0,0]" + out,
                 "not reachable"},
-           Case{"sim --scenario " + kScenario + " --set 'faults=[{type: force_nan, start_s: 1, duration_s: 1}]'" + out,
+           Case{"sim --scenario " + kScenario +
+                    " --set 'faults=[{type: force_nan, start_s: 1, duration_s: 1}]'" + out,
                 "not implemented yet"},
            Case{"sim --scenario " + kScenario + " --duration -1" + out, "--duration"},
            Case{"sim --scenario " + kScenario + " --seed abc" + out, "--seed"},
@@ -110,11 +112,11 @@ TEST(SimCli, SecondRobotRunsTheSameScenario) {
   // The robot is a parameter: the UR5e, with its own seed posture and the
   // phantom placed in its workspace, runs the scenario's start unchanged.
   const test::TempDir d("sim-ur5e");
-  const auto r = test::run_palpa("sim --scenario " + kScenario +
-                                 " --set robot.urdf=" + std::string(PALPA_SOURCE_DIR) + "/robots/ur5e.urdf" +
-                                 " --set 'robot.q_seed=[0,-1.5708,1.5708,-1.5708,-1.5708,0]'" +
-                                 " --set 'robot.phantom_top_center_br_m=[-0.49,-0.13,0.15]'" +
-                                 " --duration 4 --no-figures --out " + (d.path() / "run").string());
+  const auto r =
+      test::run_palpa("sim --scenario " + kScenario + " --set robot.urdf=" + std::string(PALPA_SOURCE_DIR) +
+                      "/robots/ur5e.urdf" + " --set 'robot.q_seed=[0,-1.5708,1.5708,-1.5708,-1.5708,0]'" +
+                      " --set 'robot.phantom_top_center_br_m=[-0.49,-0.13,0.15]'" +
+                      " --duration 4 --no-figures --out " + (d.path() / "run").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto s = summary(d.path() / "run");
   EXPECT_EQ(s["robot"], "ur5e");
@@ -128,15 +130,17 @@ TEST(SimCli, SigintEndsTheRunThroughAControlledStopWithACompleteFolder) {
   // The signal is sent one second after the timeline has started (the first
   // progress line), however long the set-up took on a loaded machine.
   const std::string log = (d.path() / "log.txt").string();
-  const auto r = test::run_palpa("sim --scenario " + kScenario + " --realtime --no-figures --out " + out.string() +
-                                 " > " + log + " 2>&1 & pid=$!; i=0; until grep -q 't = *0.0 s' " + log +
-                                 " || [ $i -gt 300 ]; do sleep 0.2; i=$((i+1)); done; sleep 1; kill -INT $pid; "
-                                 "wait $pid; echo \"exit=$?\"; cat " + log);
+  const auto r =
+      test::run_palpa("sim --scenario " + kScenario + " --realtime --no-figures --out " + out.string() +
+                      " > " + log + " 2>&1 & pid=$!; i=0; until grep -q 't = *0.0 s' " + log +
+                      " || [ $i -gt 300 ]; do sleep 0.2; i=$((i+1)); done; sleep 1; kill -INT $pid; "
+                      "wait $pid; echo \"exit=$?\"; cat " +
+                      log);
   EXPECT_NE(r.output.find("exit=130"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("interrupted"), std::string::npos) << r.output;
   const auto csv = test::read_csv(out / "telemetry.csv");
-  EXPECT_GT(csv.rows.size(), 10u);   // the rows up to the stop are all there
-  EXPECT_LT(csv.rows.size(), 800u);  // and it stopped well before the end
+  EXPECT_GT(csv.rows.size(), 10u);  // the rows up to the stop are all there
+  EXPECT_LT(csv.rows.size(), 800u); // and it stopped well before the end
   const auto s = summary(out);
   EXPECT_TRUE(s.contains("force_rms_error_N"));
   EXPECT_TRUE(fs::exists(out / "report.md"));

@@ -261,7 +261,8 @@ TEST(InverseKinematics, ReachesPosesOfRandomConfigurationsFromNearbySeeds) {
 
 TEST(InverseKinematics, ReportsAnUnreachableTarget) {
   auto kin = RobotKinematics::load_urdf(kRobots / "viper_s850.urdf");
-  const geometry::Matrix4 far = geometry::make_pose(geometry::Matrix3::Identity(), geometry::Vector3(3.0, 0.0, 0.5));
+  const geometry::Matrix4 far =
+      geometry::make_pose(geometry::Matrix3::Identity(), geometry::Vector3(3.0, 0.0, 0.5));
   const auto r = kinematics::inverse_kinematics(*kin, far, JointVector::Zero(6), 100);
   EXPECT_FALSE(r.converged);
   EXPECT_GT(r.position_error_m, 1.0);

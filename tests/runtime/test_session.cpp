@@ -57,10 +57,14 @@ struct Table : test::Csv {
     EXPECT_GE(c, 0) << "no column " << name;
     return static_cast<std::size_t>(std::max(c, 0));
   }
-  [[nodiscard]] double num(std::size_t r, const std::string& name) const { return std::stod(rows[r][col(name)]); }
+  [[nodiscard]] double num(std::size_t r, const std::string& name) const {
+    return std::stod(rows[r][col(name)]);
+  }
 };
 
-Table read_table(const fs::path& p) { return Table{test::read_csv(p)}; }
+Table read_table(const fs::path& p) {
+  return Table{test::read_csv(p)};
+}
 
 /// One run shared by the tests of this file (it is the expensive part).
 class SessionRun : public ::testing::Test {
@@ -99,8 +103,8 @@ TEST_F(SessionRun, RunFolderIsCompleteAndEveryFileParses) {
     ASSERT_EQ(r.size(), cols.size());
   }
   const auto j = nlohmann::json::parse(slurp(dir_ / "summary.json"));
-  for (const char* k : {"force_rms_error_N", "force_max_error_N", "teleop_convergence_s", "haptic_max_sd_N", "snre",
-                        "cnr_db", "realtime_factor"}) {
+  for (const char* k : {"force_rms_error_N", "force_max_error_N", "teleop_convergence_s", "haptic_max_sd_N",
+                        "snre", "cnr_db", "realtime_factor"}) {
     EXPECT_TRUE(j.contains(k)) << k;
   }
   EXPECT_TRUE(j["force_rms_error_N"].is_object());

@@ -15,7 +15,8 @@ namespace {
 const fs::path kScenario = fs::path(PALPA_SOURCE_DIR) / "scenarios" / "paper.yaml";
 
 /// The message of the ConfigError `f` throws ("" if none).
-template <class F> std::string error_of(F&& f) {
+template <class F>
+std::string error_of(F&& f) {
   try {
     f();
   } catch (const io::ConfigError& e) {
@@ -52,9 +53,10 @@ TEST(SessionConfig, PaperScenarioLoadsWithItsStatedValues) {
 
 TEST(SessionConfig, OverridesReplaceAndCreateKeys) {
   const auto c = runtime::load_session_config(
-      kScenario, {runtime::parse_override("control.f0_N=4.5"), runtime::parse_override("robot.q_seed=[0,0,0,0,0,0]"),
-                  runtime::parse_override("control.online_stiffness.enabled=true"),
-                  runtime::parse_override("phantom.background_modulus_pa=30000")});
+      kScenario,
+      {runtime::parse_override("control.f0_N=4.5"), runtime::parse_override("robot.q_seed=[0,0,0,0,0,0]"),
+       runtime::parse_override("control.online_stiffness.enabled=true"),
+       runtime::parse_override("phantom.background_modulus_pa=30000")});
   EXPECT_DOUBLE_EQ(c.controller.palpation.f0_N, 4.5);
   EXPECT_EQ(c.robot.q_seed, std::vector<double>(6, 0.0));
   EXPECT_TRUE(c.online_stiffness);
@@ -118,7 +120,8 @@ TEST(SessionConfig, FaultEntriesAreParsed) {
 TEST(SessionConfig, MissingFileAndBadYamlAreNamed) {
   const std::string missing = error_of([] { (void)runtime::load_session_config("/nonexistent/s.yaml"); });
   EXPECT_NE(missing.find("/nonexistent/s.yaml"), std::string::npos);
-  const std::string syntax = error_of([] { (void)runtime::parse_session_config("a: [1, 2", "inline.yaml", "."); });
+  const std::string syntax =
+      error_of([] { (void)runtime::parse_session_config("a: [1, 2", "inline.yaml", "."); });
   EXPECT_NE(syntax.find("inline.yaml"), std::string::npos);
   EXPECT_NE(syntax.find("not valid YAML"), std::string::npos);
 }

@@ -45,7 +45,8 @@ std::string read_text_file(const std::filesystem::path& file, const char* what) 
 
 YamlSection::YamlSection(const YAML::Node& node, std::string source, std::string prefix,
                          std::initializer_list<const char*> keys)
-    : YamlSection(node, std::move(source), std::move(prefix), std::vector<std::string>(keys.begin(), keys.end())) {}
+    : YamlSection(node, std::move(source), std::move(prefix),
+                  std::vector<std::string>(keys.begin(), keys.end())) {}
 
 YamlSection::YamlSection(const YAML::Node& node, std::string source, std::string prefix,
                          const std::vector<std::string>& keys)
@@ -206,15 +207,16 @@ void YamlSection::vec3(const char* name, Eigen::Vector3d& out, double lo, double
   out = Eigen::Vector3d(v[0], v[1], v[2]);
 }
 
-void YamlSection::reals(const char* name, std::vector<double>& out, std::size_t min_size, std::size_t max_size,
-                        double lo, double hi) const {
+void YamlSection::reals(const char* name, std::vector<double>& out, std::size_t min_size,
+                        std::size_t max_size, double lo, double hi) const {
   const YAML::Node n = child(name);
   if (!n) {
     return;
   }
   const std::string allowed =
-      min_size == max_size ? fmt::format("a list of {} numbers in [{}, {}]", min_size, lo, hi)
-                           : fmt::format("a list of {} to {} numbers in [{}, {}]", min_size, max_size, lo, hi);
+      min_size == max_size
+          ? fmt::format("a list of {} numbers in [{}, {}]", min_size, lo, hi)
+          : fmt::format("a list of {} to {} numbers in [{}, {}]", min_size, max_size, lo, hi);
   if (!n.IsSequence() || n.size() < min_size || n.size() > max_size) {
     config_fail(source_, key(name), show(n), allowed);
   }

@@ -39,7 +39,8 @@ public:
   /// Throws if `node` is present but not a mapping, or holds a key not in `keys`.
   YamlSection(const YAML::Node& node, std::string source, std::string prefix,
               std::initializer_list<const char*> keys);
-  YamlSection(const YAML::Node& node, std::string source, std::string prefix, const std::vector<std::string>& keys);
+  YamlSection(const YAML::Node& node, std::string source, std::string prefix,
+              const std::vector<std::string>& keys);
 
   [[nodiscard]] std::string key(const std::string& name) const;
   /// The child node (undefined if absent; never inserts).
@@ -59,8 +60,8 @@ public:
   /// A list of 3 reals, each in [lo, hi] (or (lo, hi]).
   void vec3(const char* name, Eigen::Vector3d& out, double lo, double hi, bool lo_open = false) const;
   /// A list of reals of length in [min_size, max_size], each in [lo, hi].
-  void reals(const char* name, std::vector<double>& out, std::size_t min_size, std::size_t max_size, double lo,
-             double hi) const;
+  void reals(const char* name, std::vector<double>& out, std::size_t min_size, std::size_t max_size,
+             double lo, double hi) const;
   /// One of `choices`; returns its index (out untouched if absent).
   void choice(const char* name, int& out, std::initializer_list<const char*> choices) const;
 

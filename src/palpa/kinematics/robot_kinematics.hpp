@@ -109,7 +109,8 @@ struct InverseKinematicsResult {
 /// real-time: iterates up to `max_iterations` times. Which of several
 /// solutions it finds depends on the seed: give one near the intended
 /// posture (elbow up, wrist not flipped).
-[[nodiscard]] InverseKinematicsResult inverse_kinematics(RobotKinematics& kin, const geometry::Matrix4& b_M_e_target,
+[[nodiscard]] InverseKinematicsResult inverse_kinematics(RobotKinematics& kin,
+                                                         const geometry::Matrix4& b_M_e_target,
                                                          const JointVector& seed, int max_iterations = 500,
                                                          double tol_m = 1e-9, double tol_rad = 1e-9);
 

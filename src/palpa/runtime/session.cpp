@@ -258,14 +258,16 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   // ---- the world and its devices (configure time) --------------------------
   const sim::Scenario& world = cfg.world;
   const Matrix4 s_M_cp = sensor_to_probe(cfg.robot);
-  const Matrix4 e_M_s = geometry::make_pose(Matrix3::Identity(), Vector3(0.0, 0.0, cfg.robot.sensor_offset_m));
+  const Matrix4 e_M_s =
+      geometry::make_pose(Matrix3::Identity(), Vector3(0.0, 0.0, cfg.robot.sensor_offset_m));
   const Matrix4 br_M_ph = base_to_phantom(cfg.robot);
   const Matrix4 ph_M_br = geometry::inverse(br_M_ph);
 
   // Start pose: apex above the scenario's probe position, facing down.
   Eigen::Isometry3d ph_M_cp_start = Eigen::Isometry3d::Identity();
   ph_M_cp_start.linear() = Eigen::AngleAxisd(world.pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  ph_M_cp_start.translation() = Eigen::Vector3d(world.pose.lateral_m, -cfg.robot.start_height_m, world.pose.elevation_m);
+  ph_M_cp_start.translation() =
+      Eigen::Vector3d(world.pose.lateral_m, -cfg.robot.start_height_m, world.pose.elevation_m);
   const Matrix4 br_M_cp_start = br_M_ph * ph_M_cp_start.matrix();
   auto kin = kinematics::RobotKinematics::load_urdf(cfg.robot.urdf, cfg.robot.base_link, cfg.robot.tip_link);
   kinematics::JointVector seed = kinematics::JointVector::Zero(kin->dof());
@@ -279,10 +281,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       seed(i) = cfg.robot.q_seed[static_cast<std::size_t>(i)];
     }
   }
-  const auto ik = kinematics::inverse_kinematics(*kin, br_M_cp_start * geometry::inverse(e_M_s * s_M_cp), seed);
+  const auto ik =
+      kinematics::inverse_kinematics(*kin, br_M_cp_start * geometry::inverse(e_M_s * s_M_cp), seed);
   if (!ik.converged) {
     throw io::ConfigError(fmt::format(
-        "{}: the start pose (probe {} m above the phantom at robot.phantom_top_center_br_m) is not reachable by {} "
+        "{}: the start pose (probe {} m above the phantom at robot.phantom_top_center_br_m) is not reachable "
+        "by {} "
         "from robot.q_seed: IK error {:.3g} m, {:.3g} rad; move the phantom or give a better seed",
         cfg.source.string(), cfg.robot.start_height_m, cfg.robot.urdf.string(), ik.position_error_m,
         ik.rotation_error_rad));
@@ -311,9 +315,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   // The timeline starts once the calibration is done.
   const CalibrationSetup& cal = cfg.calibration;
   const double a = cal.tilt_rad;
-  const std::vector<Vector3> cal_poses = {Vector3::Zero(),      Vector3(a, 0, 0),  Vector3(-a, 0, 0),
-                                          Vector3(0, 0, a),     Vector3(0, 0, -a), Vector3(a, 0, a) / std::sqrt(2.0),
-                                          Vector3(-a, 0, a) / std::sqrt(2.0), Vector3::Zero()};
+  const std::vector<Vector3> cal_poses = {Vector3::Zero(),
+                                          Vector3(a, 0, 0),
+                                          Vector3(-a, 0, 0),
+                                          Vector3(0, 0, a),
+                                          Vector3(0, 0, -a),
+                                          Vector3(a, 0, a) / std::sqrt(2.0),
+                                          Vector3(-a, 0, a) / std::sqrt(2.0),
+                                          Vector3::Zero()};
   const double per_pose_s = cal.move_s + cal.settle_s + cal.average_s;
   const double t0 = per_pose_s * static_cast<double>(cal_poses.size());
   const long cal_ticks = std::lround(t0 * rate_hz);
@@ -376,7 +385,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const elasto::BmodeParams bp;
   elasto::BmodeWorkspace bmode(bp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples);
   const elasto::ScanConvertParams scp{0.2e-3};
-  const elasto::ScanConverter conv_b(scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples, bmode.image);
+  const elasto::ScanConverter conv_b(scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples,
+                                     bmode.image);
   const elasto::ScanConverter conv_s(scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples, strain_tpl);
 
   // Stage inputs/outputs (written by the control thread only while the stage is idle).
@@ -402,7 +412,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   double rf_ms_sum = 0.0;
   StageWorker rf_stage([&] {
     const auto t_start = WallClock::now();
-    const auto done = [&] { rf_ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count(); };
+    const auto done = [&] {
+      rf_ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count();
+    };
     if (!scanner.acquire(rf_job.t_s, *rf_job.solution, rf_job.ph_M_cp)) {
       throw std::runtime_error(fmt::format("RF synthesis produced no frame at t = {:.3f} s", rf_job.t_s));
     }
@@ -425,10 +437,11 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     const FrameInfo& pre = frame_info[r.pre_frame % frame_info.size()];
     const FrameInfo& post = elasto_job;
     const bool same_section = pre.solution && pre.solution == post.solution;
-    if (same_section && (elasto_push_index % static_cast<std::uint64_t>(cfg.elasto.score_every_frames)) == 0) {
+    if (same_section &&
+        (elasto_push_index % static_cast<std::uint64_t>(cfg.elasto.score_every_frames)) == 0) {
       // Truth of the chosen pair on the pre frame's geometry (the estimate's grid).
-      sim::axial_strain_map(*pre.solution, world.probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m, truth_ws,
-                            truth);
+      sim::axial_strain_map(*pre.solution, world.probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m,
+                            truth_ws, truth);
       try {
         const auto c = elasto::compare_to_truth(stage_out, truth, 8.0);
         if (std::isfinite(c.snre)) {
@@ -592,7 +605,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     bool overrun = false;
     if (opt.realtime) {
-      const auto due = wall0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(clock));
+      const auto due =
+          wall0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(clock));
       const auto now = WallClock::now();
       if (now < due) {
         std::this_thread::sleep_until(due);
@@ -632,7 +646,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
           snapshot_job = true;
           snapshot_t = t;
           snapshot_label = to_string(modes.mode());
-          roi_w_lines = modes.mode() == Mode::haptic_feedback ? renderer.probe().roi_lines() * grid.spacing[0] : 0.0;
+          roi_w_lines =
+              modes.mode() == Mode::haptic_feedback ? renderer.probe().roi_lines() * grid.spacing[0] : 0.0;
           roi_h_samples = renderer.probe().roi_samples() * grid.spacing[1];
           roi_u_job = renderer.last().roi_u;
           roi_v_job = renderer.last().roi_v;
@@ -664,7 +679,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     // ---- product side: read the interfaces --------------------------------
     const hw::Status fs = sensor.read(clock, wrench);
     const Matrix3 b_R_s = geometry::rotation(rs.br_M_cp * geometry::inverse(s_M_cp));
-    const double f_meas = fs == hw::Status::ok ? control::compression_force_N(calib, b_R_s, wrench.w, s_M_cp) : kNaN;
+    const double f_meas =
+        fs == hw::Status::ok ? control::compression_force_N(calib, b_R_s, wrench.w, s_M_cp) : kNaN;
     (void)haptic.read(clock, hs);
     const bool in_contact = f_meas > cfg.contact_threshold_N;
 
@@ -740,7 +756,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
 
     // Metrics (every tick) and telemetry (every log_every ticks).
     const Mode mode = modes.mode();
-    const bool oscillating = ctrl.engaged() && t - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
+    const bool oscillating =
+        ctrl.engaged() && t - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
     if (ctrl.engaged() && co.status == control::ControlStatus::ok && mode != Mode::safe_stop) {
       metrics.force_sample(phase_of(mode, oscillating), co.e_f_N);
     }
@@ -773,7 +790,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       const double wall = std::chrono::duration<double>(WallClock::now() - wall0).count();
       *opt.progress << fmt::format("  t = {:6.1f} s  mode {:<15}  f = {:5.2f} N  ({:.2f}x real time)\n", t,
                                    to_string(mode), f_meas, wall > 0 ? clock / wall : 0.0)
-                   << std::flush;
+                    << std::flush;
     }
   }
   if (rf_pending) {
@@ -844,7 +861,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     bool osc = false;
     for (const auto& r : rows) {
       const Mode m = r.control.mode;
-      const bool o = r.control.t_s - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
+      const bool o =
+          r.control.t_s - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
       if (m != cur || (m == Mode::palpation && o != osc)) {
         if (cur != Mode::idle && cur != Mode::safe_stop) {
           d.phases.push_back({phase_of(cur, osc), start, r.control.t_s});
@@ -860,27 +878,31 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   }
   for (std::size_t i = 0; i < modes.log_size(); ++i) {
     const ModeRecord& rec = modes.record(i);
-    d.mode_log.push_back(fmt::format("t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
-                                     to_string(rec.event),
-                                     rec.refusal == Refusal::none ? ""
-                                                                  : fmt::format(", refused: {}", to_string(rec.refusal))));
+    d.mode_log.push_back(fmt::format(
+        "t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
+        to_string(rec.event),
+        rec.refusal == Refusal::none ? "" : fmt::format(", refused: {}", to_string(rec.refusal))));
   }
   for (std::size_t i = 0; i < n_faults; ++i) {
-    d.faults.push_back(fmt::format("t = {:.3f} s: {} -> safe_stop", fault_events[i].t_s, to_string(fault_events[i].fault)));
+    d.faults.push_back(
+        fmt::format("t = {:.3f} s: {} -> safe_stop", fault_events[i].t_s, to_string(fault_events[i].fault)));
   }
   d.snapshots = snapshots;
-  d.notes.push_back(fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s (not logged)",
-                                calib.samples, clock0));
-  d.notes.push_back(fmt::format("FEM solves: {} (the section is re-solved when the probe moves by more than {} m "
-                                "laterally or {} rad)",
-                                solves, world.fem.resolve_lateral_threshold_m, world.fem.resolve_angle_threshold_rad));
+  d.notes.push_back(
+      fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s (not logged)",
+                  calib.samples, clock0));
+  d.notes.push_back(
+      fmt::format("FEM solves: {} (the section is re-solved when the probe moves by more than {} m "
+                  "laterally or {} rad)",
+                  solves, world.fem.resolve_lateral_threshold_m, world.fem.resolve_angle_threshold_rad));
   d.notes.push_back(fmt::format("wall time per RF frame: synthesis {:.1f} ms, elastography {:.1f} ms (mean; "
                                 "each on its own thread)",
                                 rf_frames > 0 ? rf_ms_sum / rf_frames : 0.0, d.elasto_ms_per_frame));
   d.notes.push_back(fmt::format("elastogram latency to the haptic loop: {:.0f} ms (two frame periods)",
                                 2000.0 * frame_period));
   if (interrupted) {
-    d.notes.push_back(fmt::format("interrupted at t = {:.3f} s (controlled stop)", static_cast<double>(tick) * dt));
+    d.notes.push_back(
+        fmt::format("interrupted at t = {:.3f} s (controlled stop)", static_cast<double>(tick) * dt));
   }
   write_haptic_positions_csv(out / "haptic_positions.csv", metrics.haptic());
   result.files.push_back("haptic_positions.csv");

@@ -25,9 +25,9 @@ void read_session(const YamlSection& top, SessionConfig& c) {
 
 void read_robot(const YamlSection& top, const std::filesystem::path& base_dir, RobotSetup& r) {
   const YamlSection s =
-      top.section("robot", {"urdf", "base_link", "tip_link", "q_seed", "phantom_top_center_br_m", "start_height_m",
-                            "sensor_offset_m", "probe_length_m", "actuator_time_constant_s", "dls_max_damping",
-                            "dls_singular_threshold"});
+      top.section("robot", {"urdf", "base_link", "tip_link", "q_seed", "phantom_top_center_br_m",
+                            "start_height_m", "sensor_offset_m", "probe_length_m", "actuator_time_constant_s",
+                            "dls_max_damping", "dls_singular_threshold"});
   std::string urdf;
   s.text("urdf", urdf);
   if (!urdf.empty()) {
@@ -97,10 +97,10 @@ void read_control(const YamlSection& top, SessionConfig& c) {
 }
 
 void read_haptic(const YamlSection& top, SessionConfig& c) {
-  const YamlSection s = top.section(
-      "haptic", {"hand_mass_kg", "hand_stiffness_N_per_m", "hand_damping_N_s_per_m", "max_force_N",
-                 "k_reference_N_per_m", "k_min_N_per_m", "k_max_N_per_m", "roi_width_m", "roi_height_m",
-                 "motion_scale"});
+  const YamlSection s =
+      top.section("haptic", {"hand_mass_kg", "hand_stiffness_N_per_m", "hand_damping_N_s_per_m",
+                             "max_force_N", "k_reference_N_per_m", "k_min_N_per_m", "k_max_N_per_m",
+                             "roi_width_m", "roi_height_m", "motion_scale"});
   s.real("hand_mass_kg", c.hand.hand_mass_kg, 0.0, 10.0, true);
   s.real("hand_stiffness_N_per_m", c.hand.hand_stiffness_N_per_m, 0.0, 1e5, true);
   s.real("hand_damping_N_s_per_m", c.hand.hand_damping_N_s_per_m, 0.0, 1e4);
@@ -115,9 +115,9 @@ void read_haptic(const YamlSection& top, SessionConfig& c) {
 }
 
 void read_elasto(const YamlSection& top, SessionConfig& c) {
-  const YamlSection s = top.section(
-      "elasto", {"window_length_m", "window_overlap", "strain_kernel_length_m", "min_correlation", "pairing",
-                 "band_min_strain", "band_max_strain", "history_frames", "score_every_frames"});
+  const YamlSection s = top.section("elasto", {"window_length_m", "window_overlap", "strain_kernel_length_m",
+                                               "min_correlation", "pairing", "band_min_strain",
+                                               "band_max_strain", "history_frames", "score_every_frames"});
   auto& e = c.elasto.estimator;
   s.real("window_length_m", e.window_length_m, 1e-4, 0.02);
   s.real("window_overlap", e.window_overlap, 0.0, 0.95);
@@ -133,8 +133,9 @@ void read_elasto(const YamlSection& top, SessionConfig& c) {
 }
 
 void read_operator(const YamlSection& top, SessionConfig& c) {
-  const YamlSection s = top.section("operator", {"palpation_start_s", "teleoperation_button_s", "handler_segments",
-                                                 "haptic_button_s", "button_hold_s", "haptic_path"});
+  const YamlSection s =
+      top.section("operator", {"palpation_start_s", "teleoperation_button_s", "handler_segments",
+                               "haptic_button_s", "button_hold_s", "haptic_path"});
   auto& t = c.timeline;
   s.real("palpation_start_s", t.palpation_start_s, 0.0, 1e5);
   s.real("teleoperation_button_s", t.teleoperation_button_s, 0.0, 1e5);
@@ -161,8 +162,9 @@ void read_operator(const YamlSection& top, SessionConfig& c) {
       t.handler_segments.push_back(seg);
     }
   }
-  const YamlSection h = s.section("haptic_path", {"start_s", "side_m", "positions", "positions_per_s",
-                                                  "repetitions", "push_depth_m", "push_ramp_s", "roi_start_depth_m"});
+  const YamlSection h =
+      s.section("haptic_path", {"start_s", "side_m", "positions", "positions_per_s", "repetitions",
+                                "push_depth_m", "push_ramp_s", "roi_start_depth_m"});
   auto& p = t.haptic_path;
   h.real("start_s", p.start_s, 0.0, 1e5);
   h.real("side_m", p.side_m, 0.0, 0.2, true);
@@ -181,7 +183,8 @@ void read_lists(const YamlSection& top, SessionConfig& c) {
     return;
   }
   if (!list.IsSequence()) {
-    io::config_fail(top.source(), "faults", io::show(list), "a list of {type, start_s, duration_s, magnitude}");
+    io::config_fail(top.source(), "faults", io::show(list),
+                    "a list of {type, start_s, duration_s, magnitude}");
   }
   for (std::size_t i = 0; i < list.size(); ++i) {
     const std::string where = fmt::format("faults[{}]", i);
@@ -193,8 +196,8 @@ void read_lists(const YamlSection& top, SessionConfig& c) {
     int type = 0;
     // In FaultType order (faults.hpp).
     e.choice("type", type,
-             {"force_dropout", "force_spike", "force_bias_drift", "force_nan", "haptic_dropout", "haptic_delay",
-              "rf_dropout", "rf_corrupt", "robot_lag", "control_stall"});
+             {"force_dropout", "force_spike", "force_bias_drift", "force_nan", "haptic_dropout",
+              "haptic_delay", "rf_dropout", "rf_corrupt", "robot_lag", "control_stall"});
     f.type = static_cast<FaultType>(type);
     e.real("start_s", f.start_s, 0.0, 1e5);
     e.real("duration_s", f.duration_s, 0.0, 1e5, true);
@@ -255,8 +258,9 @@ void fail_cfg(const SessionConfig& c, const std::string& key, double v, const st
 } // namespace
 
 const std::vector<std::string>& session_sections() {
-  static const std::vector<std::string> k = {"session", "robot", "sensor", "calibration", "control", "supervisor",
-                                             "haptic",  "elasto", "operator", "snapshots", "faults"};
+  static const std::vector<std::string> k = {"session",  "robot",      "sensor", "calibration",
+                                             "control",  "supervisor", "haptic", "elasto",
+                                             "operator", "snapshots",  "faults"};
   return k;
 }
 
@@ -271,8 +275,8 @@ Override parse_override(const std::string& text) {
     const bool ok = std::isalnum(static_cast<unsigned char>(ch)) != 0 || ch == '_' ||
                     (ch == '.' && i > 0 && i + 1 < o.path.size() && o.path[i + 1] != '.');
     if (!ok) {
-      throw io::ConfigError(
-          fmt::format("override '{}': key path '{}' must be dotted names of letters, digits and _", text, o.path));
+      throw io::ConfigError(fmt::format(
+          "override '{}': key path '{}' must be dotted names of letters, digits and _", text, o.path));
     }
   }
   return o;
@@ -301,8 +305,8 @@ void SessionConfig::validate() const {
     const auto& s = t.handler_segments[i];
     if (s.start_s < t.teleoperation_button_s + t.button_hold_s || s.end_s > t.haptic_button_s) {
       fail_cfg(*this, fmt::format("operator.handler_segments[{}].start_s", i), s.start_s,
-               fmt::format("a segment inside the teleoperation, [{}, {}] s", t.teleoperation_button_s + t.button_hold_s,
-                           t.haptic_button_s));
+               fmt::format("a segment inside the teleoperation, [{}, {}] s",
+                           t.teleoperation_button_s + t.button_hold_s, t.haptic_button_s));
     }
   }
   const auto& p = t.haptic_path;
@@ -319,7 +323,8 @@ void SessionConfig::validate() const {
              "a value <= control.online_stiffness.max_N_per_m");
   }
   if (elasto.sequence.band_min_strain >= elasto.sequence.band_max_strain) {
-    fail_cfg(*this, "elasto.band_min_strain", elasto.sequence.band_min_strain, "a value < elasto.band_max_strain");
+    fail_cfg(*this, "elasto.band_min_strain", elasto.sequence.band_min_strain,
+             "a value < elasto.band_max_strain");
   }
   if (robot.urdf.empty()) {
     io::config_fail(source.string(), "robot.urdf", "(absent)", "the robot's URDF file");
@@ -339,7 +344,8 @@ void SessionConfig::validate() const {
 }
 
 SessionConfig parse_session_config(const std::string& yaml_text, const std::string& source,
-                                   const std::filesystem::path& base_dir, const std::vector<Override>& overrides) {
+                                   const std::filesystem::path& base_dir,
+                                   const std::vector<Override>& overrides) {
   YAML::Node root = io::load_yaml(yaml_text, source);
   for (const auto& o : overrides) {
     apply_override(root, o, source);

@@ -62,11 +62,11 @@ struct RobotSetup {
   std::filesystem::path urdf; ///< resolved (absolute or relative to the working folder)
   std::string base_link = "base_link";
   std::string tip_link = "flange";
-  std::vector<double> q_seed;                 ///< IK seed for the start pose (near the intended posture)
+  std::vector<double> q_seed; ///< IK seed for the start pose (near the intended posture)
   geometry::Vector3 phantom_top_center_br_m = geometry::Vector3(0.50, 0.0, 0.10);
-  double start_height_m = 0.005;   ///< probe apex above the surface at the start
-  double sensor_offset_m = 0.03;   ///< flange → force sensor, along z_e
-  double probe_length_m = 0.15;    ///< force sensor → probe apex, along z_s
+  double start_height_m = 0.005; ///< probe apex above the surface at the start
+  double sensor_offset_m = 0.03; ///< flange → force sensor, along z_e
+  double probe_length_m = 0.15;  ///< force sensor → probe apex, along z_s
   double actuator_time_constant_s = 0.01;
   kinematics::DampedLeastSquaresParams dls{};
 };
@@ -82,9 +82,9 @@ struct CalibrationSetup {
 };
 
 struct HapticPath {
-  double start_s = 53.0;     ///< the square path starts (after the push ramp)
-  double side_m = 0.02;      ///< side of the square, in handler metres
-  int positions = 110;       ///< path positions per repetition (paper IV-B)
+  double start_s = 53.0; ///< the square path starts (after the push ramp)
+  double side_m = 0.02;  ///< side of the square, in handler metres
+  int positions = 110;   ///< path positions per repetition (paper IV-B)
   double positions_per_s = 40.0;
   int repetitions = 50;
   double push_depth_m = 0.01;      ///< steady push along −z of the handler

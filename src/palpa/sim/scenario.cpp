@@ -6,8 +6,8 @@
 #include <limits>
 #include <sstream>
 
-#include <fmt/format.h>
 #include "palpa/io/yaml_section.hpp"
+#include <fmt/format.h>
 
 namespace palpa::sim {
 namespace {
