@@ -29,7 +29,7 @@ extern "C" void on_signal(int /*sig*/) {
 /// The default scenario: scenarios/paper.yaml under the working folder, else
 /// next to the source tree the binary was built from.
 std::filesystem::path default_scenario() {
-  const std::filesystem::path here = "scenarios/paper.yaml";
+  std::filesystem::path here = "scenarios/paper.yaml";
   if (std::filesystem::exists(here)) {
     return here;
   }
