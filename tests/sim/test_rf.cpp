@@ -339,6 +339,26 @@ TEST(Scanner, FramesAtTheFrameRateWithTimestampsAndIds) {
   EXPECT_EQ(scanner.latest(1.1, last, wrong), hw::Status::invalid);
 }
 
+TEST(Scanner, SkipUntilMovesTheFrameGridWithoutSynthesising) {
+  Scenario sc = small_scenario();
+  sc.rf.frame_rate_hz = 40.0;
+  SimulatedScanner scanner(sc);
+  scanner.configure();
+  scanner.activate();
+  const ContactSolution none;
+  io::RfFrame out = scanner.frame_template();
+  scanner.skip_until(5.21); // the next slot on the 25 ms grid: 5.225 s
+  EXPECT_NEAR(scanner.next_frame_time_s(), 5.225, 1e-12);
+  EXPECT_EQ(scanner.latest(5.21, 0, out), hw::Status::no_data); // nothing synthesised
+  EXPECT_FALSE(scanner.acquire(5.22, none, probe_at(0.0, 0.0)));
+  ASSERT_TRUE(scanner.acquire(5.225, none, probe_at(0.0, 0.0)));
+  ASSERT_EQ(scanner.latest(5.225, 0, out), hw::Status::ok);
+  EXPECT_NEAR(out.timestamp_s, 5.225, 1e-12);
+  EXPECT_EQ(out.frame_id, 1u);
+  scanner.skip_until(1.0); // never back
+  EXPECT_NEAR(scanner.next_frame_time_s(), 5.25, 1e-12);
+}
+
 TEST(Scanner, FrameRateAboveThePhysicalBoundIsRefused) {
   Scenario sc = small_scenario(); // 48 lines x 2400 samples: bound 347 Hz
   sc.rf.frame_rate_hz = 400.0;

@@ -255,6 +255,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const std::filesystem::path snap_dir = out / "snapshots";
   std::filesystem::create_directories(snap_dir);
 
+  const auto setup0 = WallClock::now();
   // ---- the world and its devices (configure time) --------------------------
   const sim::Scenario& world = cfg.world;
   const Matrix4 s_M_cp = sensor_to_probe(cfg.robot);
@@ -527,6 +528,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
 
   // ---- calibration (probe in the air, static poses) ---------------------------
   const auto wall0 = WallClock::now();
+  const double setup_s = std::chrono::duration<double>(wall0 - setup0).count();
   hw::RobotState rs;
   hw::Wrench wrench;
   std::vector<control::StaticSample> cal_samples;
@@ -573,12 +575,10 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const control::GravityCalibration calib = control::calibrate(cal_samples, cfg.load.gravity_m_per_s2);
 
   // ---- the timeline -----------------------------------------------------------
+  const auto wall_timeline0 = WallClock::now();
   const double frame_period = scanner.frame_period_s();
   double next_frame_clock = std::ceil(clock0 / frame_period) * frame_period;
-  while (scanner.next_frame_time_s() + 1e-12 < next_frame_clock) {
-    // The scanner's frame grid starts at clock 0: skip the calibration's slots.
-    (void)scanner.acquire(scanner.next_frame_time_s(), *solution, ph_M_cp_start);
-  }
+  scanner.skip_until(next_frame_clock); // no frames during the calibration
   hw::Status scan_status = scanner.latest(0.0, 0, elasto_in);
   last_frame_id = scan_status == hw::Status::ok ? elasto_in.frame_id : 0;
   bool rf_pending = false, elasto_pending = false;
@@ -787,9 +787,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     if (opt.progress != nullptr && t - last_progress >= 10.0) {
       last_progress = t;
-      const double wall = std::chrono::duration<double>(WallClock::now() - wall0).count();
+      const double wall = std::chrono::duration<double>(WallClock::now() - wall_timeline0).count();
       *opt.progress << fmt::format("  t = {:6.1f} s  mode {:<15}  f = {:5.2f} N  ({:.2f}x real time)\n", t,
-                                   to_string(mode), f_meas, wall > 0 ? clock / wall : 0.0)
+                                   to_string(mode), f_meas, wall > 0 ? t / wall : 0.0)
                     << std::flush;
     }
   }
@@ -800,8 +800,11 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   if (elasto_pending) {
     elasto_stage.wait();
   }
-  const double wall_s = std::chrono::duration<double>(WallClock::now() - wall0).count();
-  const double simulated_s = clock0 + static_cast<double>(tick) * dt;
+  // The real-time factor is that of the timeline (the calibration before it
+  // has no imaging and would flatter it).
+  const double wall_s = std::chrono::duration<double>(WallClock::now() - wall_timeline0).count();
+  const double calibration_wall_s = std::chrono::duration<double>(wall_timeline0 - wall0).count();
+  const double simulated_s = static_cast<double>(tick) * dt;
 
   // ---- run folder ---------------------------------------------------------------
   SessionResult result;
@@ -888,9 +891,13 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         fmt::format("t = {:.3f} s: {} -> safe_stop", fault_events[i].t_s, to_string(fault_events[i].fault)));
   }
   d.snapshots = snapshots;
+  d.notes.push_back(fmt::format("set-up (URDF, IK, scatterers, FEM, FFT plans, LUTs): {:.2f} s wall, before the "
+                                "simulated clock starts",
+                                setup_s));
   d.notes.push_back(
-      fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s (not logged)",
-                  calib.samples, clock0));
+      fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s simulated, {:.2f} s wall "
+                  "(not logged, not in the real-time factor)",
+                  calib.samples, clock0, calibration_wall_s));
   d.notes.push_back(
       fmt::format("FEM solves: {} (the section is re-solved when the probe moves by more than {} m "
                   "laterally or {} rad)",

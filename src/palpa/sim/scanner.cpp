@@ -38,6 +38,12 @@ bool SimulatedScanner::acquire(double t_s, const ContactSolution& solution,
   return true;
 }
 
+void SimulatedScanner::skip_until(double t_s) noexcept {
+  constexpr double slack = 1e-9;
+  const auto k = static_cast<std::uint64_t>(std::max(0.0, std::ceil(t_s / period_s_ - slack)));
+  next_k_ = std::max(next_k_, k);
+}
+
 hw::Status SimulatedScanner::latest(double /*now_s*/, std::uint64_t last_frame_id,
                                     io::RfFrame& out) noexcept {
   const io::RfFrame& f = frames_.read();

@@ -33,6 +33,10 @@ public:
   /// timestamp is its scheduled acquisition time.
   [[nodiscard]] bool acquire(double t_s, const ContactSolution& solution,
                              const Eigen::Isometry3d& ph_M_cp) noexcept;
+  /// Moves the frame grid on to the first slot at or after `t_s` without
+  /// synthesising the skipped frames (nobody was reading them, e.g. during a
+  /// start-up calibration). Never moves it back.
+  void skip_until(double t_s) noexcept;
   /// Reader side, real-time safe: copies the newest frame if its id is
   /// greater than `last_frame_id`.
   [[nodiscard]] hw::Status latest(double now_s, std::uint64_t last_frame_id,
