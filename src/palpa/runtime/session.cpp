@@ -605,8 +605,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     bool overrun = false;
     if (opt.realtime) {
+      // The timeline is paced; the start-up calibration before it is not.
       const auto due =
-          wall0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(clock));
+          wall_timeline0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(t));
       const auto now = WallClock::now();
       if (now < due) {
         std::this_thread::sleep_until(due);

@@ -24,7 +24,7 @@
 /// result is due, so the output is the same for the same seed whatever the
 /// machine's speed; the elastogram of frame k reaches the haptic loop at
 /// t_k + 2/frame_rate (50 ms at 40 Hz, a scanner-plus-processing latency).
-/// `realtime` also paces every tick against the wall clock (and counts the
+/// `realtime` also paces every tick of the timeline against the wall clock (and counts the
 /// ticks that start late as overruns for the supervisor).
 ///
 /// Allocation: the control and haptic steps of a tick allocate nothing
