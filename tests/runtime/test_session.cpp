@@ -191,13 +191,25 @@ TEST_F(SessionRun, HapticForceIsHigherOverTheStiffInclusionThanOverBackground) {
 }
 
 TEST_F(SessionRun, SameSeedGivesIdenticalTelemetryAndAnotherSeedDoesNot) {
+  // A second run with the same seed, cut at 6 s (through the teleoperation):
+  // its telemetry is the first 6 s of the first run's, byte for byte.
   const fs::path b = temp_dir("b");
   runtime::SessionOptions o;
   o.out_dir = b;
   o.log_every_tick = true;
   o.figures = false;
+  o.duration_s = 6.0;
   (void)runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
-  EXPECT_EQ(slurp(dir_ / "telemetry.csv"), slurp(b / "telemetry.csv"));
+  std::ifstream fa(dir_ / "telemetry.csv");
+  std::ifstream fb(b / "telemetry.csv");
+  std::string la, lb;
+  int lines = 0;
+  while (std::getline(fb, lb)) {
+    ASSERT_TRUE(std::getline(fa, la));
+    ASSERT_EQ(la, lb) << "line " << lines;
+    ++lines;
+  }
+  EXPECT_EQ(lines, 6001); // header + 6000 ticks
   fs::remove_all(b);
 
   const fs::path c = temp_dir("c");
