@@ -297,6 +297,18 @@ TEST(Report, MarkdownContainsTheNumbers) {
   EXPECT_TRUE(has("![palpation peak (t = 0.15 s)](snapshots/elasto_0150.png)"));
 }
 
+TEST(Report, MarkdownWithoutHapticSamplesSaysSo) {
+  const TempDir dir;
+  runtime::MetricsParams p;
+  const runtime::SessionMetrics m(p); // 110 positions, never visited
+  const fs::path file = dir.path() / "report.md";
+  runtime::write_report_md(file, m, make_data(), {});
+  const std::string md = read_file(file);
+  EXPECT_NE(md.find("No haptic-feedback sample in this run"), std::string::npos) << md;
+  EXPECT_EQ(md.find("| position | repetitions |"), std::string::npos); // no table of 110 empty rows
+  EXPECT_EQ(md.find("## Figures"), std::string::npos);
+}
+
 TEST(Report, HapticPositionsCsv) {
   const TempDir dir;
   const auto h = make_metrics().haptic();

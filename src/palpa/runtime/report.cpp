@@ -479,17 +479,25 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
                    "interpolation (type 7). {} of {} repetitions complete.",
                    h.complete_repetitions, m.params().repetitions));
   line("");
-  line(fmt::format("**Maximum SD: {} N at position {}** (paper: {} N over 50 repetitions, Sec. IV-B).",
-                   md(h.max_sd_N), h.max_sd_position, md(kPaperHapticMaxSd_N)));
-  line("");
-  line("| position | repetitions | mean (N) | Q1 (N) | Q3 (N) | IQR (N) | SD (N) |");
-  line("|---:|---:|---:|---:|---:|---:|---:|");
-  for (std::size_t i = 0; i < h.positions.size(); ++i) {
-    const PositionStats& p = h.positions[i];
-    line(fmt::format("| {} | {} | {} | {} | {} | {} | {} |", i, p.repetitions, md(p.mean_N), md(p.q1_N),
-                     md(p.q3_N), md(p.iqr_N), md(p.sd_N)));
+  const bool any_haptic = std::any_of(h.positions.begin(), h.positions.end(),
+                                      [](const PositionStats& p) { return p.repetitions > 0; });
+  if (!any_haptic) {
+    line(fmt::format("No haptic-feedback sample in this run (paper: maximum SD {} N over 50 repetitions).",
+                     md(kPaperHapticMaxSd_N)));
+    line("");
+  } else {
+    line(fmt::format("**Maximum SD: {} N at position {}** (paper: {} N over 50 repetitions, Sec. IV-B).",
+                     md(h.max_sd_N), h.max_sd_position, md(kPaperHapticMaxSd_N)));
+    line("");
+    line("| position | repetitions | mean (N) | Q1 (N) | Q3 (N) | IQR (N) | SD (N) |");
+    line("|---:|---:|---:|---:|---:|---:|---:|");
+    for (std::size_t i = 0; i < h.positions.size(); ++i) {
+      const PositionStats& p = h.positions[i];
+      line(fmt::format("| {} | {} | {} | {} | {} | {} | {} |", i, p.repetitions, md(p.mean_N), md(p.q1_N),
+                       md(p.q3_N), md(p.iqr_N), md(p.sd_N)));
+    }
+    line("");
   }
-  line("");
 
   line("## Elastogram quality");
   line("");
