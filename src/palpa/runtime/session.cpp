@@ -1,6 +1,7 @@
 #include "palpa/runtime/session.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -240,6 +241,13 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     cfg.duration_s = std::min(cfg.duration_s, *opt.duration_s);
   }
+  if (!cfg.faults.empty()) {
+    // Accepted by the loader (the format is settled) but not acted on yet: say
+    // so rather than run a session that silently ignores them.
+    throw io::ConfigError(fmt::format("{}: key 'faults' lists {} fault(s): fault injection in the simulated "
+                                      "backends is not implemented yet; remove the list",
+                                      cfg.source.string(), cfg.faults.size()));
+  }
   const double rate_hz = cfg.controller.palpation.rate_hz;
   const double dt = 1.0 / rate_hz;
   const std::filesystem::path out = opt.out_dir;
@@ -250,14 +258,16 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   // ---- the world and its devices (configure time) --------------------------
   const sim::Scenario& world = cfg.world;
   const Matrix4 s_M_cp = sensor_to_probe(cfg.robot);
-  const Matrix4 e_M_s = geometry::make_pose(Matrix3::Identity(), Vector3(0.0, 0.0, cfg.robot.sensor_offset_m));
+  const Matrix4 e_M_s =
+      geometry::make_pose(Matrix3::Identity(), Vector3(0.0, 0.0, cfg.robot.sensor_offset_m));
   const Matrix4 br_M_ph = base_to_phantom(cfg.robot);
   const Matrix4 ph_M_br = geometry::inverse(br_M_ph);
 
   // Start pose: apex above the scenario's probe position, facing down.
   Eigen::Isometry3d ph_M_cp_start = Eigen::Isometry3d::Identity();
   ph_M_cp_start.linear() = Eigen::AngleAxisd(world.pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  ph_M_cp_start.translation() = Eigen::Vector3d(world.pose.lateral_m, -cfg.robot.start_height_m, world.pose.elevation_m);
+  ph_M_cp_start.translation() =
+      Eigen::Vector3d(world.pose.lateral_m, -cfg.robot.start_height_m, world.pose.elevation_m);
   const Matrix4 br_M_cp_start = br_M_ph * ph_M_cp_start.matrix();
   auto kin = kinematics::RobotKinematics::load_urdf(cfg.robot.urdf, cfg.robot.base_link, cfg.robot.tip_link);
   kinematics::JointVector seed = kinematics::JointVector::Zero(kin->dof());
@@ -271,10 +281,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       seed(i) = cfg.robot.q_seed[static_cast<std::size_t>(i)];
     }
   }
-  const auto ik = kinematics::inverse_kinematics(*kin, br_M_cp_start * geometry::inverse(e_M_s * s_M_cp), seed);
+  const auto ik =
+      kinematics::inverse_kinematics(*kin, br_M_cp_start * geometry::inverse(e_M_s * s_M_cp), seed);
   if (!ik.converged) {
     throw io::ConfigError(fmt::format(
-        "{}: the start pose (probe {} m above the phantom at robot.phantom_top_center_br_m) is not reachable by {} "
+        "{}: the start pose (probe {} m above the phantom at robot.phantom_top_center_br_m) is not reachable "
+        "by {} "
         "from robot.q_seed: IK error {:.3g} m, {:.3g} rad; move the phantom or give a better seed",
         cfg.source.string(), cfg.robot.start_height_m, cfg.robot.urdf.string(), ik.position_error_m,
         ik.rotation_error_rad));
@@ -303,9 +315,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   // The timeline starts once the calibration is done.
   const CalibrationSetup& cal = cfg.calibration;
   const double a = cal.tilt_rad;
-  const std::vector<Vector3> cal_poses = {Vector3::Zero(),      Vector3(a, 0, 0),  Vector3(-a, 0, 0),
-                                          Vector3(0, 0, a),     Vector3(0, 0, -a), Vector3(a, 0, a) / std::sqrt(2.0),
-                                          Vector3(-a, 0, a) / std::sqrt(2.0), Vector3::Zero()};
+  const std::vector<Vector3> cal_poses = {Vector3::Zero(),
+                                          Vector3(a, 0, 0),
+                                          Vector3(-a, 0, 0),
+                                          Vector3(0, 0, a),
+                                          Vector3(0, 0, -a),
+                                          Vector3(a, 0, a) / std::sqrt(2.0),
+                                          Vector3(-a, 0, a) / std::sqrt(2.0),
+                                          Vector3::Zero()};
   const double per_pose_s = cal.move_s + cal.settle_s + cal.average_s;
   const double t0 = per_pose_s * static_cast<double>(cal_poses.size());
   const long cal_ticks = std::lround(t0 * rate_hz);
@@ -368,7 +385,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const elasto::BmodeParams bp;
   elasto::BmodeWorkspace bmode(bp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples);
   const elasto::ScanConvertParams scp{0.2e-3};
-  const elasto::ScanConverter conv_b(scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples, bmode.image);
+  const elasto::ScanConverter conv_b(scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples,
+                                     bmode.image);
   const elasto::ScanConverter conv_s(scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples, strain_tpl);
 
   // Stage inputs/outputs (written by the control thread only while the stage is idle).
@@ -380,7 +398,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   std::uint64_t last_frame_id = 0;
   double roi_u_job = roi_u0, roi_v_job = roi_v0, roi_w_lines = 0, roi_h_samples = 0;
   bool snapshot_job = false;
-  std::string snapshot_label;
+  std::string_view snapshot_label;
   double snapshot_t = 0.0;
   double stage_ref_strain = 0.0;
   bool stage_has_output = false;
@@ -394,7 +412,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   double rf_ms_sum = 0.0;
   StageWorker rf_stage([&] {
     const auto t_start = WallClock::now();
-    const auto done = [&] { rf_ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count(); };
+    const auto done = [&] {
+      rf_ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count();
+    };
     if (!scanner.acquire(rf_job.t_s, *rf_job.solution, rf_job.ph_M_cp)) {
       throw std::runtime_error(fmt::format("RF synthesis produced no frame at t = {:.3f} s", rf_job.t_s));
     }
@@ -417,10 +437,11 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     const FrameInfo& pre = frame_info[r.pre_frame % frame_info.size()];
     const FrameInfo& post = elasto_job;
     const bool same_section = pre.solution && pre.solution == post.solution;
-    if (same_section && (elasto_push_index % static_cast<std::uint64_t>(cfg.elasto.score_every_frames)) == 0) {
+    if (same_section &&
+        (elasto_push_index % static_cast<std::uint64_t>(cfg.elasto.score_every_frames)) == 0) {
       // Truth of the chosen pair on the pre frame's geometry (the estimate's grid).
-      sim::axial_strain_map(*pre.solution, world.probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m, truth_ws,
-                            truth);
+      sim::axial_strain_map(*pre.solution, world.probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m,
+                            truth_ws, truth);
       try {
         const auto c = elasto::compare_to_truth(stage_out, truth, 8.0);
         if (std::isfinite(c.snre)) {
@@ -481,7 +502,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       }
       const std::string file = fmt::format("snapshots/{}_t{:06.2f}.png", snapshot_label, snapshot_t);
       elasto::write_png(out / file, img);
-      snapshots.push_back({snapshot_label, snapshot_t, file});
+      snapshots.push_back({std::string(snapshot_label), snapshot_t, file});
     }
   });
 
@@ -495,8 +516,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const long log_every = opt.log_every_tick ? 1 : std::max(1L, std::lround(cfg.log_period_s * rate_hz));
   std::vector<SessionTelemetry> rows;
   rows.reserve(static_cast<std::size_t>(timeline_ticks / log_every + 2));
-  std::vector<std::string> mode_log;
-  std::vector<std::string> fault_log;
+  // Events are kept in fixed storage during the loop (the mode machine's own
+  // log, this array) and formatted after it: no allocation per tick.
+  struct FaultEvent {
+    double t_s = 0.0;
+    Fault fault = Fault::none;
+  };
+  std::array<FaultEvent, 64> fault_events{};
+  std::size_t n_faults = 0;
 
   // ---- calibration (probe in the air, static poses) ---------------------------
   const auto wall0 = WallClock::now();
@@ -567,7 +594,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   long tick = 0;
   SessionTelemetry row;
   double f_true = 0.0;
-  double last_progress = 0.0;
+  double last_progress = -1e9; // a first line at t = 0
 
   for (; tick < timeline_ticks; ++tick) {
     const double t = static_cast<double>(tick) * dt;
@@ -578,7 +605,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     bool overrun = false;
     if (opt.realtime) {
-      const auto due = wall0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(clock));
+      const auto due =
+          wall0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(clock));
       const auto now = WallClock::now();
       if (now < due) {
         std::this_thread::sleep_until(due);
@@ -617,8 +645,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         if (next_snapshot < snap_times.size() && t >= snap_times[next_snapshot]) {
           snapshot_job = true;
           snapshot_t = t;
-          snapshot_label = std::string(to_string(modes.mode()));
-          roi_w_lines = modes.mode() == Mode::haptic_feedback ? renderer.probe().roi_lines() * grid.spacing[0] : 0.0;
+          snapshot_label = to_string(modes.mode());
+          roi_w_lines =
+              modes.mode() == Mode::haptic_feedback ? renderer.probe().roi_lines() * grid.spacing[0] : 0.0;
           roi_h_samples = renderer.probe().roi_samples() * grid.spacing[1];
           roi_u_job = renderer.last().roi_u;
           roi_v_job = renderer.last().roi_v;
@@ -650,7 +679,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     // ---- product side: read the interfaces --------------------------------
     const hw::Status fs = sensor.read(clock, wrench);
     const Matrix3 b_R_s = geometry::rotation(rs.br_M_cp * geometry::inverse(s_M_cp));
-    const double f_meas = fs == hw::Status::ok ? control::compression_force_N(calib, b_R_s, wrench.w, s_M_cp) : kNaN;
+    const double f_meas =
+        fs == hw::Status::ok ? control::compression_force_N(calib, b_R_s, wrench.w, s_M_cp) : kNaN;
     (void)haptic.read(clock, hs);
     const bool in_contact = f_meas > cfg.contact_threshold_N;
 
@@ -675,12 +705,6 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         b_M_href = hs.b_M_h;
         renderer.start(roi_u0, roi_v0);
       }
-    }
-    if (mr.accepted || mr.refusal != Refusal::none) {
-      const auto& rec = modes.record(modes.log_size() - 1);
-      mode_log.push_back(fmt::format("t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
-                                     to_string(rec.event),
-                                     rec.refusal == Refusal::none ? "" : fmt::format(", refused: {}", to_string(rec.refusal))));
     }
 
     double K = cfg.controller.palpation.contact_stiffness_N_per_m;
@@ -711,8 +735,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     if (so.safe_stop && modes.mode() != Mode::safe_stop) {
       (void)modes.request(t, ModeEvent::fault, in_contact);
       ctrl.disengage();
-      fault_log.push_back(fmt::format("t = {:.3f} s: {} -> safe_stop", t, to_string(so.fault)));
-      mode_log.push_back(fmt::format("t = {:.3f} s: -> safe_stop (fault: {})", t, to_string(so.fault)));
+      if (n_faults < fault_events.size()) {
+        fault_events[n_faults++] = {t, so.fault};
+      }
     }
     (void)robot.write(clock, so.v_cp);
 
@@ -731,7 +756,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
 
     // Metrics (every tick) and telemetry (every log_every ticks).
     const Mode mode = modes.mode();
-    const bool oscillating = ctrl.engaged() && t - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
+    const bool oscillating =
+        ctrl.engaged() && t - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
     if (ctrl.engaged() && co.status == control::ControlStatus::ok && mode != Mode::safe_stop) {
       metrics.force_sample(phase_of(mode, oscillating), co.e_f_N);
     }
@@ -763,7 +789,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       last_progress = t;
       const double wall = std::chrono::duration<double>(WallClock::now() - wall0).count();
       *opt.progress << fmt::format("  t = {:6.1f} s  mode {:<15}  f = {:5.2f} N  ({:.2f}x real time)\n", t,
-                                   to_string(mode), f_meas, wall > 0 ? clock / wall : 0.0);
+                                   to_string(mode), f_meas, wall > 0 ? clock / wall : 0.0)
+                    << std::flush;
     }
   }
   if (rf_pending) {
@@ -834,7 +861,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     bool osc = false;
     for (const auto& r : rows) {
       const Mode m = r.control.mode;
-      const bool o = r.control.t_s - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
+      const bool o =
+          r.control.t_s - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
       if (m != cur || (m == Mode::palpation && o != osc)) {
         if (cur != Mode::idle && cur != Mode::safe_stop) {
           d.phases.push_back({phase_of(cur, osc), start, r.control.t_s});
@@ -848,21 +876,33 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       d.phases.push_back({phase_of(cur, osc), start, rows.back().control.t_s});
     }
   }
-  d.mode_log = mode_log;
-  d.faults = fault_log;
+  for (std::size_t i = 0; i < modes.log_size(); ++i) {
+    const ModeRecord& rec = modes.record(i);
+    d.mode_log.push_back(fmt::format(
+        "t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
+        to_string(rec.event),
+        rec.refusal == Refusal::none ? "" : fmt::format(", refused: {}", to_string(rec.refusal))));
+  }
+  for (std::size_t i = 0; i < n_faults; ++i) {
+    d.faults.push_back(
+        fmt::format("t = {:.3f} s: {} -> safe_stop", fault_events[i].t_s, to_string(fault_events[i].fault)));
+  }
   d.snapshots = snapshots;
-  d.notes.push_back(fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s (not logged)",
-                                calib.samples, clock0));
-  d.notes.push_back(fmt::format("FEM solves: {} (the section is re-solved when the probe moves by more than {} m "
-                                "laterally or {} rad)",
-                                solves, world.fem.resolve_lateral_threshold_m, world.fem.resolve_angle_threshold_rad));
+  d.notes.push_back(
+      fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s (not logged)",
+                  calib.samples, clock0));
+  d.notes.push_back(
+      fmt::format("FEM solves: {} (the section is re-solved when the probe moves by more than {} m "
+                  "laterally or {} rad)",
+                  solves, world.fem.resolve_lateral_threshold_m, world.fem.resolve_angle_threshold_rad));
   d.notes.push_back(fmt::format("wall time per RF frame: synthesis {:.1f} ms, elastography {:.1f} ms (mean; "
                                 "each on its own thread)",
                                 rf_frames > 0 ? rf_ms_sum / rf_frames : 0.0, d.elasto_ms_per_frame));
   d.notes.push_back(fmt::format("elastogram latency to the haptic loop: {:.0f} ms (two frame periods)",
                                 2000.0 * frame_period));
   if (interrupted) {
-    d.notes.push_back(fmt::format("interrupted at t = {:.3f} s (controlled stop)", static_cast<double>(tick) * dt));
+    d.notes.push_back(
+        fmt::format("interrupted at t = {:.3f} s (controlled stop)", static_cast<double>(tick) * dt));
   }
   write_haptic_positions_csv(out / "haptic_positions.csv", metrics.haptic());
   result.files.push_back("haptic_positions.csv");

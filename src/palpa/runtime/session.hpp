@@ -27,6 +27,11 @@
 /// `realtime` also paces every tick against the wall clock (and counts the
 /// ticks that start late as overruns for the supervisor).
 ///
+/// Allocation: the control and haptic steps of a tick allocate nothing
+/// (rows go to storage reserved for the whole run, events to fixed arrays,
+/// all formatted after the loop). The simulated world is not product code:
+/// its FEM re-solve, when the probe has moved, allocates a new solution.
+///
 /// Start-up: gravity/bias calibration (probe in the air, static poses), not
 /// logged; the timeline (t = 0 in telemetry) starts after it.
 
@@ -43,14 +48,14 @@
 namespace palpa::runtime {
 
 struct SessionOptions {
-  std::filesystem::path out_dir;       ///< run folder (created)
-  std::optional<double> duration_s;    ///< cuts the timeline short
-  std::optional<std::uint64_t> seed;   ///< replaces session.seed and rf.seed
-  bool realtime = false;               ///< pace against the wall clock
-  bool log_every_tick = false;         ///< 1 kHz telemetry instead of session.log_period_s
-  bool figures = true;                 ///< run gnuplot for the PNG figures
+  std::filesystem::path out_dir;           ///< run folder (created)
+  std::optional<double> duration_s;        ///< cuts the timeline short
+  std::optional<std::uint64_t> seed;       ///< replaces session.seed and rf.seed
+  bool realtime = false;                   ///< pace against the wall clock
+  bool log_every_tick = false;             ///< 1 kHz telemetry instead of session.log_period_s
+  bool figures = true;                     ///< run gnuplot for the PNG figures
   const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
-  std::ostream* progress = nullptr;    ///< one line per simulated 10 s, if set
+  std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set
 };
 
 struct SessionResult {
