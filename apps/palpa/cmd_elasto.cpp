@@ -173,9 +173,7 @@ int run_pair(const Options& o) {
     if (std::none_of(truth.data.begin(), truth.data.end(), [](float t) { return std::isfinite(t); })) {
       throw std::runtime_error("--truth " + o.truth + ": no finite strain value (every element is NaN)");
     }
-    const auto& g = ws.grid();
-    const double margin = 0.5 * (g.window_samples + (g.kernel_windows - 1) * g.step_samples);
-    const auto c = elasto::compare_to_truth(m, truth, margin);
+    const auto c = elasto::compare_to_truth(m, truth, elasto::kernel_half_span_samples(ws.grid()));
     j["snre"] = json_number(c.snre);
     j["cnr_db"] = json_number(c.cnr_db);
     j["bias"] = json_number(c.bias);

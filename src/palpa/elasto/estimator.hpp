@@ -94,6 +94,13 @@ struct Grid {
   friend bool operator==(const Grid&, const Grid&) = default;
 };
 
+/// Half the axial span of RF samples behind one strain estimate (window plus
+/// strain kernel), 0.5 (N + (K - 1) step): how far a region boundary blurs
+/// into the strain map, the margin to leave out when scoring against a truth.
+[[nodiscard]] inline double kernel_half_span_samples(const Grid& g) noexcept {
+  return 0.5 * (g.window_samples + (g.kernel_windows - 1) * g.step_samples);
+}
+
 /// A rectangle of RF pixels: scan lines [line0, line0 + lines), samples
 /// [sample0, sample0 + samples).
 struct Region {

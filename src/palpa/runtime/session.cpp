@@ -408,6 +408,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   ElastoScore score;
   std::vector<SnapshotInfo> snapshots;
   sim::StrainWorkspace truth_ws(solution->mesh.dofs());
+  const double truth_margin = elasto::kernel_half_span_samples(
+      elasto::Grid::make(cfg.elasto.estimator, frame_tpl.geometry, frame_tpl.samples));
   io::FloatMap truth = strain_tpl;
 
   double rf_ms_sum = 0.0;
@@ -437,14 +439,17 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     stage_stamp = elasto_in.timestamp_s;
     const FrameInfo& pre = frame_info[r.pre_frame % frame_info.size()];
     const FrameInfo& post = elasto_job;
-    const bool same_section = pre.solution && pre.solution == post.solution;
+    // Scored only when both frames share one FEM solution (the truth of a pair
+    // across a re-solve is not defined) of the workspace's mesh size.
+    const bool same_section = pre.solution && pre.solution == post.solution &&
+                              truth_ws.u1.size() == static_cast<Eigen::Index>(pre.solution->mesh.dofs());
     if (same_section &&
         (elasto_push_index % static_cast<std::uint64_t>(cfg.elasto.score_every_frames)) == 0) {
       // Truth of the chosen pair on the pre frame's geometry (the estimate's grid).
       sim::axial_strain_map(*pre.solution, world.probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m,
                             truth_ws, truth);
       try {
-        const auto c = elasto::compare_to_truth(stage_out, truth, 8.0);
+        const auto c = elasto::compare_to_truth(stage_out, truth, truth_margin);
         if (std::isfinite(c.snre)) {
           score.snre_sum += c.snre;
           score.bias_sum += c.bias;
@@ -892,13 +897,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         fmt::format("t = {:.3f} s: {} -> safe_stop", fault_events[i].t_s, to_string(fault_events[i].fault)));
   }
   d.snapshots = snapshots;
-  d.notes.push_back(fmt::format("set-up (URDF, IK, scatterers, FEM, FFT plans, LUTs): {:.2f} s wall, before the "
-                                "simulated clock starts",
-                                setup_s));
   d.notes.push_back(
-      fmt::format("gravity/bias calibration at start-up: {} static poses in {:.2f} s simulated, {:.2f} s wall "
-                  "(not logged, not in the real-time factor)",
-                  calib.samples, clock0, calibration_wall_s));
+      fmt::format("set-up (URDF, IK, scatterers, FEM, FFT plans, LUTs): {:.2f} s wall, before the "
+                  "simulated clock starts",
+                  setup_s));
+  d.notes.push_back(fmt::format(
+      "gravity/bias calibration at start-up: {} static poses in {:.2f} s simulated, {:.2f} s wall "
+      "(not logged, not in the real-time factor)",
+      calib.samples, clock0, calibration_wall_s));
   d.notes.push_back(
       fmt::format("FEM solves: {} (the section is re-solved when the probe moves by more than {} m "
                   "laterally or {} rad)",
