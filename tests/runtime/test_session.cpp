@@ -38,7 +38,7 @@ std::vector<runtime::Override> short_timeline() {
 }
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("palpa-session-" + name + "-" + std::to_string(::getpid()));
+  fs::path p = fs::temp_directory_path() / ("palpa-session-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(p);
   return p;
 }
