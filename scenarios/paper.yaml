@@ -130,6 +130,6 @@ operator:
     repetitions: 50
     push_depth_m: 0.01
     push_ramp_s: 0.5
-    roi_start_depth_m: 0.04 # top-left corner of the square: central line, 40 mm deep
+    roi_start_depth_m: 0.033 # top-left corner: central line, 33 mm below the apex (the right edge crosses the 160 kPa inclusion at its centre, ~43 mm below the indenting apex)
 
 snapshots: [4.0, 11.0, 18.0, 26.0, 50.0, 53.2, 53.8, 54.4, 55.0, 55.6, 120.0, 189.0]
