@@ -2,6 +2,7 @@
 // palpation, teleoperation with two handler motions, haptic feedback with two
 // repetitions of the square path. Asserts the paper's behaviour from the run
 // folder (telemetry, summary, haptic positions), and determinism.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -66,31 +67,22 @@ Table read_table(const fs::path& p) {
   return Table{test::read_csv(p)};
 }
 
-/// One run shared by the tests of this file (it is the expensive part).
-class SessionRun : public ::testing::Test {
-protected:
-  static void SetUpTestSuite() {
-    dir_ = temp_dir("a");
-    runtime::SessionOptions o;
-    o.out_dir = dir_;
-    o.log_every_tick = true;
-    result_ = runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
-  }
-  static void TearDownTestSuite() { fs::remove_all(dir_); }
-  static fs::path dir_;
-  static runtime::SessionResult result_;
-};
-fs::path SessionRun::dir_;
-runtime::SessionResult SessionRun::result_;
+runtime::SessionResult run(const fs::path& dir, double duration_s, bool figures, std::uint64_t seed = 1) {
+  runtime::SessionOptions o;
+  o.out_dir = dir;
+  o.log_every_tick = true;
+  o.figures = figures;
+  o.duration_s = duration_s;
+  o.seed = seed;
+  return runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
+}
 
-} // namespace
-
-TEST_F(SessionRun, RunFolderIsCompleteAndEveryFileParses) {
+void check_run_folder(const fs::path& dir, const runtime::SessionResult& result) {
   for (const char* f : {"telemetry.csv", "summary.json", "report.md", "haptic_positions.csv"}) {
-    ASSERT_TRUE(fs::exists(dir_ / f)) << f;
-    EXPECT_GT(fs::file_size(dir_ / f), 100u) << f;
+    ASSERT_TRUE(fs::exists(dir / f)) << f;
+    EXPECT_GT(fs::file_size(dir / f), 100u) << f;
   }
-  const Table t = read_table(dir_ / "telemetry.csv");
+  const Table t = read_table(dir / "telemetry.csv");
   const auto& cols = runtime::session_columns();
   ASSERT_EQ(t.header.size(), cols.size());
   for (std::size_t i = 0; i < cols.size(); ++i) {
@@ -98,11 +90,11 @@ TEST_F(SessionRun, RunFolderIsCompleteAndEveryFileParses) {
   }
   // One row per 1 kHz tick of the 16 s timeline, none lost, all complete.
   EXPECT_EQ(t.rows.size(), 16000u);
-  EXPECT_EQ(result_.telemetry_rows, 16000);
+  EXPECT_EQ(result.telemetry_rows, 16000);
   for (const auto& r : t.rows) {
     ASSERT_EQ(r.size(), cols.size());
   }
-  const auto j = nlohmann::json::parse(slurp(dir_ / "summary.json"));
+  const auto j = nlohmann::json::parse(slurp(dir / "summary.json"));
   for (const char* k : {"force_rms_error_N", "force_max_error_N", "teleop_convergence_s", "haptic_max_sd_N",
                         "snre", "cnr_db", "realtime_factor"}) {
     EXPECT_TRUE(j.contains(k)) << k;
@@ -110,7 +102,7 @@ TEST_F(SessionRun, RunFolderIsCompleteAndEveryFileParses) {
   EXPECT_TRUE(j["force_rms_error_N"].is_object());
   // The figures and the two snapshots are PNG files.
   int pngs = 0;
-  for (const auto& e : fs::recursive_directory_iterator(dir_)) {
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
     if (e.path().extension() == ".png") {
       std::ifstream in(e.path(), std::ios::binary);
       char sig[8] = {};
@@ -120,11 +112,11 @@ TEST_F(SessionRun, RunFolderIsCompleteAndEveryFileParses) {
     }
   }
   EXPECT_GE(pngs, 2 + 5);
-  EXPECT_NE(slurp(dir_ / "report.md").find("Force tracking"), std::string::npos);
+  EXPECT_NE(slurp(dir / "report.md").find("Force tracking"), std::string::npos);
 }
 
-TEST_F(SessionRun, ForceTracksTheSinusoidWithinTheStatedBound) {
-  const auto j = nlohmann::json::parse(slurp(dir_ / "summary.json"));
+void check_force_tracking(const fs::path& dir) {
+  const auto j = nlohmann::json::parse(slurp(dir / "summary.json"));
   // Eq. (2) against the FEM contact (K ≈ K_true = 1000 N/m, λ_f = 20 /s):
   // first-order lag of the 3 N peak-to-peak, 2 s sinusoid ≈ 1.5·π/20 ≈ 0.23 N
   // amplitude (RMS 0.17 N), plus sensor noise. Bound: 0.3 N RMS, 0.6 N max.
@@ -135,15 +127,15 @@ TEST_F(SessionRun, ForceTracksTheSinusoidWithinTheStatedBound) {
   }
   // And what the phantom felt (the world's force, not the sensor's) stays
   // within the palpation's range plus the tracking error.
-  const Table t = read_table(dir_ / "telemetry.csv");
+  const Table t = read_table(dir / "telemetry.csv");
   for (std::size_t r = 3000; r < t.rows.size(); ++r) {
     ASSERT_GT(t.num(r, "f_true"), 5.0 - 0.7);
     ASSERT_LT(t.num(r, "f_true"), 8.0 + 0.7);
   }
 }
 
-TEST_F(SessionRun, ProbeYVelocityIsTheForceTasksWhileTeleoperating) {
-  const Table t = read_table(dir_ / "telemetry.csv");
+void check_force_priority(const fs::path& dir) {
+  const Table t = read_table(dir / "telemetry.csv");
   int teleop_rows = 0;
   double max_dev = 0.0;
   for (std::size_t r = 0; r < t.rows.size(); ++r) {
@@ -156,8 +148,8 @@ TEST_F(SessionRun, ProbeYVelocityIsTheForceTasksWhileTeleoperating) {
   EXPECT_LT(max_dev, 1e-9);     // 9 significant digits in the CSV
 }
 
-TEST_F(SessionRun, TeleoperationConvergesAfterEachHandlerStop) {
-  const auto j = nlohmann::json::parse(slurp(dir_ / "summary.json"));
+void check_teleop_convergence(const fs::path& dir) {
+  const auto j = nlohmann::json::parse(slurp(dir / "summary.json"));
   const auto& c = j["teleop_convergence_s"];
   ASSERT_EQ(c.size(), 2u);
   for (const auto& v : c) {
@@ -168,11 +160,11 @@ TEST_F(SessionRun, TeleoperationConvergesAfterEachHandlerStop) {
   }
 }
 
-TEST_F(SessionRun, HapticForceIsHigherOverTheStiffInclusionThanOverBackground) {
+void check_haptic_contrast(const fs::path& dir) {
   // The square's right edge (side 1, positions 28-54) crosses the stiff
   // inclusion at 22 mm lateral, 50 mm deep; the left edge (side 3, positions
   // 83-109) runs through background at the same depths. Same push.
-  const Table h = read_table(dir_ / "haptic_positions.csv");
+  const Table h = read_table(dir / "haptic_positions.csv");
   ASSERT_EQ(h.rows.size(), 110u);
   auto mean_over = [&](int a, int b) {
     double s = 0.0;
@@ -190,42 +182,59 @@ TEST_F(SessionRun, HapticForceIsHigherOverTheStiffInclusionThanOverBackground) {
   }
 }
 
-TEST_F(SessionRun, SameSeedGivesIdenticalTelemetryAndAnotherSeedDoesNot) {
-  // A second run with the same seed, cut at 6 s (through the teleoperation):
-  // its telemetry is the first 6 s of the first run's, byte for byte.
-  const fs::path b = temp_dir("b");
-  runtime::SessionOptions o;
-  o.out_dir = b;
-  o.log_every_tick = true;
-  o.figures = false;
-  o.duration_s = 6.0;
-  (void)runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
-  std::ifstream fa(dir_ / "telemetry.csv");
-  std::ifstream fb(b / "telemetry.csv");
-  std::string la, lb;
-  int lines = 0;
-  while (std::getline(fb, lb)) {
-    ASSERT_TRUE(std::getline(fa, la));
-    ASSERT_EQ(la, lb) << "line " << lines;
-    ++lines;
-  }
-  EXPECT_EQ(lines, 6001); // header + 6000 ticks
-  fs::remove_all(b);
+} // namespace
 
-  const fs::path c = temp_dir("c");
-  o.out_dir = c;
-  o.seed = 2;
-  o.duration_s = 1.0;
-  (void)runtime::run_session(runtime::load_session_config(kScenario, short_timeline()), o);
-  const Table a = read_table(dir_ / "telemetry.csv");
+// One 16 s run, checked for each of the claims (one process: ctest
+// runs every TEST in its own, and the run is the expensive part).
+TEST(SessionRun, ShortPaperScenarioBehavesAsThePaperReports) {
+  const fs::path dir = temp_dir("a");
+  const runtime::SessionResult r = run(dir, 16.0, true);
+  {
+    SCOPED_TRACE("run folder");
+    check_run_folder(dir, r);
+  }
+  {
+    SCOPED_TRACE("force tracking");
+    check_force_tracking(dir);
+  }
+  {
+    SCOPED_TRACE("force task priority");
+    check_force_priority(dir);
+  }
+  {
+    SCOPED_TRACE("teleoperation convergence");
+    check_teleop_convergence(dir);
+  }
+  {
+    SCOPED_TRACE("haptic contrast");
+    check_haptic_contrast(dir);
+  }
+  fs::remove_all(dir);
+}
+
+TEST(SessionRun, SameSeedGivesIdenticalTelemetryAndAnotherSeedDoesNot) {
+  // Two runs with the same seed through the start of the teleoperation (6 s):
+  // the same telemetry, byte for byte; another seed: other sensor noise.
+  const fs::path a = temp_dir("same-a");
+  const fs::path b = temp_dir("same-b");
+  const fs::path c = temp_dir("other");
+  (void)run(a, 6.0, false);
+  (void)run(b, 6.0, false);
+  const std::string ta = slurp(a / "telemetry.csv");
+  EXPECT_EQ(std::count(ta.begin(), ta.end(), '\n'), 6001); // header + 6000 ticks
+  EXPECT_TRUE(ta == slurp(b / "telemetry.csv"));
+  (void)run(c, 1.0, false, 2);
+  const Table first = read_table(a / "telemetry.csv");
   const Table other = read_table(c / "telemetry.csv");
   ASSERT_EQ(other.rows.size(), 1000u);
   int differ = 0;
-  for (std::size_t r = 0; r < other.rows.size(); ++r) {
-    differ += other.rows[r][other.col("f_meas")] != a.rows[r][a.col("f_meas")] ? 1 : 0;
+  for (std::size_t i = 0; i < other.rows.size(); ++i) {
+    differ += other.rows[i][other.col("f_meas")] != first.rows[i][first.col("f_meas")] ? 1 : 0;
   }
-  EXPECT_GT(differ, 900); // the sensor noise differs
-  fs::remove_all(c);
+  EXPECT_GT(differ, 900);
+  for (const auto& d : {a, b, c}) {
+    fs::remove_all(d);
+  }
 }
 
 TEST(Session, BadOptionsAreRejectedBeforeTheLoop) {
