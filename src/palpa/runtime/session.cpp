@@ -4,12 +4,9 @@
 #include <array>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <fstream>
-#include <functional>
 #include <limits>
 #include <memory>
-#include <mutex>
 #include <numbers>
 #include <stdexcept>
 #include <thread>
@@ -26,6 +23,7 @@
 #include "palpa/runtime/mode_machine.hpp"
 #include "palpa/runtime/report.hpp"
 #include "palpa/runtime/session_metrics.hpp"
+#include "palpa/runtime/stage_worker.hpp"
 #include "palpa/runtime/telemetry.hpp"
 #include "palpa/sim/contact.hpp"
 #include "palpa/sim/rf.hpp"
@@ -134,74 +132,6 @@ private:
   OperatorTimeline t_;
   double t0_;
   Matrix4 end_of_teleop_;
-};
-
-/// One pipeline stage on its own thread: submit() starts one run of `work`,
-/// wait() blocks until it is done. The control thread is the only caller.
-class StageWorker {
-public:
-  explicit StageWorker(std::function<void()> work) : work_(std::move(work)), thread_([this] { loop(); }) {}
-  StageWorker(const StageWorker&) = delete;
-  StageWorker& operator=(const StageWorker&) = delete;
-  StageWorker(StageWorker&&) = delete;
-  StageWorker& operator=(StageWorker&&) = delete;
-  ~StageWorker() {
-    {
-      const std::lock_guard lock(m_);
-      quit_ = true;
-    }
-    cv_.notify_all();
-    thread_.join();
-  }
-  void submit() {
-    {
-      const std::lock_guard lock(m_);
-      pending_ = true;
-      busy_ = true;
-    }
-    cv_.notify_all();
-  }
-  /// Blocks until idle; rethrows what the work threw.
-  void wait() {
-    std::unique_lock lock(m_);
-    cv_.wait(lock, [this] { return !busy_; });
-    if (error_) {
-      std::rethrow_exception(std::exchange(error_, nullptr));
-    }
-  }
-  [[nodiscard]] bool busy() {
-    const std::lock_guard lock(m_);
-    return busy_;
-  }
-
-private:
-  void loop() {
-    std::unique_lock lock(m_);
-    for (;;) {
-      cv_.wait(lock, [this] { return pending_ || quit_; });
-      if (quit_) {
-        return;
-      }
-      pending_ = false;
-      lock.unlock();
-      std::exception_ptr err;
-      try {
-        work_();
-      } catch (...) {
-        err = std::current_exception();
-      }
-      lock.lock();
-      error_ = err;
-      busy_ = false;
-      cv_.notify_all();
-    }
-  }
-  std::function<void()> work_;
-  std::mutex m_;
-  std::condition_variable cv_;
-  bool pending_ = false, busy_ = false, quit_ = false;
-  std::exception_ptr error_;
-  std::thread thread_;
 };
 
 /// What the imaging side needs about one acquired frame.
