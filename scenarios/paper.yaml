@@ -84,6 +84,7 @@ supervisor:
   max_linear_speed_m_per_s: 0.05
   max_angular_speed_rad_per_s: 0.5
   max_tilt_rad: 0.6
+  max_indentation_m: 0.014   # below the first contact (1 N): the phantom gives ~15 N there
 
 haptic:                     # Virtuose 6D-like device, simulated hand
   hand_mass_kg: 0.6

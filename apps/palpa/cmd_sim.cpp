@@ -64,6 +64,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     bool log_every_tick = false;
     bool no_figures = false;
     std::vector<std::string> sets;
+    std::vector<std::string> faults;
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -77,6 +78,9 @@ void add_sim(CLI::App& app, CommandList& commands) {
   sub->add_flag("--no-figures", opt->no_figures, "Skip the gnuplot figures");
   sub->add_option("--set", opt->sets,
                   "Override a scenario key, KEY.PATH=YAML, e.g. control.f0_N=4 (repeatable)");
+  sub->add_option("--fault", opt->faults,
+                  "Inject a fault, NAME:START:DURATION[:MAGNITUDE] (s, SI unit), added to the scenario's "
+                  "faults list, e.g. force_spike:20:0.05:30 (repeatable)");
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -85,6 +89,9 @@ void add_sim(CLI::App& app, CommandList& commands) {
       overrides.push_back(runtime::parse_override(s));
     }
     runtime::SessionConfig cfg = runtime::load_session_config(scenario, overrides);
+    for (const auto& f : opt->faults) {
+      cfg.faults.push_back(runtime::parse_fault(f));
+    }
     runtime::SessionOptions so;
     so.out_dir = opt->out.empty() ? default_out() : std::filesystem::path(opt->out);
     so.duration_s = opt->duration;

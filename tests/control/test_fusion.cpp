@@ -156,6 +156,38 @@ TEST(Controller, StoppingTeleoperationLeavesOnlyTheForceTask) {
   EXPECT_FALSE(out.teleoperation_active);
 }
 
+TEST(Controller, HoldRampsTheSetPointToF0AndStopsTheOscillationUntilReengaged) {
+  control::ControllerParams p; // the paper's profile: F0 5 N, ΔF 3 N, T 2 s, ramp 1 s, delay 2.5 s
+  control::FusedController ctrl(p);
+  ctrl.engage_palpation(0.0, 0.0);
+  control::ControllerInput in;
+  in.f_meas_N = 5.0;
+  const auto setpoint = [&](double t) {
+    in.t_s = t;
+    return ctrl.step(in).desired;
+  };
+  const double t_hold = 2.5 + 0.5; // a quarter period into Eq. (1): mid-way up
+  const double before = setpoint(t_hold).f_N;
+  EXPECT_NEAR(before, control::desired_force(p.palpation, t_hold, 0.0).f_N, 1e-12);
+  EXPECT_GT(before, 5.5);
+  ctrl.hold_force(t_hold);
+  EXPECT_TRUE(ctrl.holding());
+  EXPECT_NEAR(setpoint(t_hold).f_N, before, 1e-12); // no step
+  // The raised-cosine ramp to F0 (mid-way after half the ramp), then F0 for good.
+  EXPECT_NEAR(setpoint(t_hold + 0.5 * p.palpation.ramp_s).f_N, 0.5 * (before + p.palpation.f0_N), 1e-9);
+  for (double t = t_hold + p.palpation.ramp_s; t < t_hold + 20.0; t += 0.37) {
+    const auto d = setpoint(t);
+    EXPECT_DOUBLE_EQ(d.f_N, p.palpation.f0_N) << t;
+    EXPECT_EQ(d.df_N_per_s, 0.0);
+  }
+  ctrl.hold_force(t_hold + 30.0); // already holding: nothing changes
+  EXPECT_DOUBLE_EQ(setpoint(t_hold + 30.0).f_N, p.palpation.f0_N);
+  // Re-engaging starts the profile again: ramp, hold, then Eq. (1).
+  ctrl.engage_palpation(100.0, 5.0);
+  EXPECT_FALSE(ctrl.holding());
+  EXPECT_NEAR(setpoint(100.0 + t_hold - 2.5 + 2.5).f_N, before, 1e-9);
+}
+
 TEST(Controller, StepDoesNotAllocate) {
   control::FusedController ctrl(constant_force_params());
   ctrl.engage_palpation(0.0, 0.0);

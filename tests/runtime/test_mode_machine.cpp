@@ -63,6 +63,11 @@ TEST(ModeMachine, TransitionTable) {
       {Mode::safe_stop, ModeEvent::button_haptic, true, Mode::safe_stop, Refusal::in_safe_stop},
       {Mode::safe_stop, ModeEvent::stop, true, Mode::safe_stop, Refusal::already_in_mode},
       {Mode::safe_stop, ModeEvent::reset, false, Mode::idle, Refusal::none},
+      {Mode::teleoperation, ModeEvent::haptic_lost, true, Mode::palpation, Refusal::none},
+      {Mode::haptic_feedback, ModeEvent::haptic_lost, false, Mode::palpation, Refusal::none},
+      {Mode::palpation, ModeEvent::haptic_lost, true, Mode::palpation, Refusal::haptic_not_in_use},
+      {Mode::idle, ModeEvent::haptic_lost, true, Mode::idle, Refusal::haptic_not_in_use},
+      {Mode::safe_stop, ModeEvent::haptic_lost, true, Mode::safe_stop, Refusal::haptic_not_in_use},
   };
   for (const auto& row : rows) {
     ModeMachine mm = in_mode(row.from);
@@ -93,6 +98,10 @@ TEST(ModeMachine, EntryActions) {
   // Back to teleoperation: the references are recorded again (no jump).
   r = mm.request(3.0, ModeEvent::button_teleoperation, true);
   EXPECT_TRUE(r.actions.record_teleop_references);
+  r = mm.request(3.5, ModeEvent::haptic_lost, true);
+  EXPECT_TRUE(r.actions.stop_teleoperation);
+  EXPECT_TRUE(r.actions.hold_force);
+  EXPECT_EQ(r.mode, Mode::palpation);
   r = mm.request(4.0, ModeEvent::fault, true);
   EXPECT_TRUE(r.actions.hold_robot);
   EXPECT_TRUE(r.actions.stop_teleoperation);

@@ -27,6 +27,7 @@ SupervisorInput nominal(double t) {
   in.t_s = t;
   in.f_meas_N = 5.0;
   in.force_stamp_s = t;
+  in.robot_stamp_s = t;
   in.haptic_stamp_s = t;
   in.rf_stamp_s = t;
   in.br_M_cp = probe_down({0.0, 0.0, 0.0});
@@ -84,6 +85,8 @@ TEST(Supervisor, SensorAndCommandFaultsHoldStill) {
   };
   const Case cases[] = {
       {"stale force", [](SupervisorInput& in) { in.force_stamp_s = in.t_s - 0.006; }, Fault::force_stale},
+      {"stale robot state", [](SupervisorInput& in) { in.robot_stamp_s = in.t_s - 0.006; },
+       Fault::robot_stale},
       {"NaN force", [](SupervisorInput& in) { in.f_meas_N = std::nan(""); }, Fault::force_invalid},
       {"NaN command", [](SupervisorInput& in) { in.v_cmd(3) = std::nan(""); }, Fault::command_invalid},
       {"Inf pose", [](SupervisorInput& in) { in.br_M_cp(0, 3) = INFINITY; }, Fault::pose_invalid},
@@ -113,37 +116,128 @@ TEST(Supervisor, ConsecutiveOverrunsOnly) {
   Supervisor s(p);
   for (int k = 0; k < 10; ++k) { // every other tick overruns: never 3 in a row
     auto in = nominal(1e-3 * k);
-    in.tick_overrun = k % 2 == 0;
+    in.missed_periods = k % 2 == 0 ? 1 : 0;
     EXPECT_FALSE(s.step(in).safe_stop);
   }
   EXPECT_EQ(s.last().total_overruns, 5);
   for (int k = 10; k < 13; ++k) {
     auto in = nominal(1e-3 * k);
-    in.tick_overrun = true;
-    (void)s.step(in);
+    in.missed_periods = 1;
+    EXPECT_EQ(s.step(in).safe_stop, k == 12) << k;
   }
-  EXPECT_TRUE(s.last().safe_stop);
   EXPECT_EQ(s.last().fault, Fault::overrun);
 }
 
-TEST(Supervisor, StaleHapticStopsTeleoperationAndStaleRfFadesHaptics) {
+TEST(Supervisor, AStallCountsEveryMissedPeriod) {
+  SupervisorParams p;
+  p.max_consecutive_overruns = 5;
+  {
+    Supervisor s(p);
+    auto in = nominal(0.010);
+    in.missed_periods = 4; // the first tick after a 4 ms stall
+    EXPECT_FALSE(s.step(in).safe_stop);
+    EXPECT_EQ(s.last().consecutive_overruns, 4);
+    EXPECT_FALSE(s.step(nominal(0.011)).safe_stop); // on time again: the count restarts
+    EXPECT_EQ(s.last().consecutive_overruns, 0);
+    EXPECT_EQ(s.last().total_overruns, 4);
+  }
+  Supervisor s(p);
+  auto in = nominal(0.050);
+  in.missed_periods = 40;
+  EXPECT_TRUE(s.step(in).safe_stop);
+  EXPECT_EQ(s.last().fault, Fault::overrun);
+  EXPECT_EQ(s.last().v_cp.norm(), 0.0);
+}
+
+TEST(Supervisor, IndentationLimitBoundsTheDepthWhateverTheSensorSays) {
+  SupervisorParams p;
+  p.max_indentation_m = 0.01;
+  p.contact_force_N = 1.0;
+  Supervisor s(p);
+  // Above the surface, then the first contact at z = 0.100 m (probe down: depth = −z).
+  auto in = nominal(0.0);
+  in.f_meas_N = 0.1;
+  in.br_M_cp = probe_down({0.0, 0.0, 0.105});
+  (void)s.step(in);
+  EXPECT_EQ(s.last().indentation_m, 0.0);
+  in = nominal(0.001);
+  in.f_meas_N = 1.2;
+  in.br_M_cp = probe_down({0.0, 0.0, 0.100});
+  (void)s.step(in);
+  // A sensor reading low (drifting) cannot move the reference: deeper with a small reading.
+  for (int k = 2; k < 12; ++k) {
+    in = nominal(1e-3 * k);
+    in.f_meas_N = 0.3;
+    in.br_M_cp = probe_down({0.0, 0.0, 0.100 - 0.001 * (k - 1)});
+    const auto& out = s.step(in);
+    EXPECT_NEAR(out.indentation_m, 0.001 * (k - 1), 1e-12);
+    EXPECT_FALSE(out.safe_stop) << k;
+  }
+  in = nominal(0.012);
+  in.f_meas_N = 0.3;
+  in.br_M_cp = probe_down({0.0, 0.0, 0.100 - 0.0105});
+  const auto& out = s.step(in);
+  ASSERT_TRUE(out.safe_stop);
+  EXPECT_EQ(out.fault, Fault::indentation_limit);
+  EXPECT_DOUBLE_EQ(out.v_cp(1), -p.retract_speed_m_per_s); // backs out along −y_cp
+  EXPECT_DOUBLE_EQ(out.v_cp.norm(), p.retract_speed_m_per_s);
+  // Retracts until back at the contact depth, then holds.
+  in.br_M_cp = probe_down({0.0, 0.0, 0.0995});
+  EXPECT_LT(s.step(in).v_cp(1), 0.0);
+  in.br_M_cp = probe_down({0.0, 0.0, 0.1001});
+  EXPECT_EQ(s.step(in).v_cp.norm(), 0.0);
+  in.br_M_cp = probe_down({0.0, 0.0, 0.0995});
+  EXPECT_EQ(s.step(in).v_cp.norm(), 0.0); // latched: no second retraction, no motion
+  // Reset forgets the contact: the next contact sets a new reference.
+  EXPECT_TRUE(s.reset(0.3));
+  in = nominal(0.1);
+  in.f_meas_N = 1.5;
+  in.br_M_cp = probe_down({0.0, 0.0, 0.09});
+  EXPECT_EQ(s.step(in).indentation_m, 0.0);
+  EXPECT_FALSE(s.last().safe_stop);
+}
+
+TEST(Supervisor, StaleHapticStopsTeleoperationAndStaleRfFadesHapticsBothLatched) {
   Supervisor s{SupervisorParams{}};
   settle(s, 1.0);
   auto in = nominal(1.0);
   in.teleoperation_active = true;
-  in.haptic_stamp_s = 1.0 - 0.15;
+  in.haptic_stamp_s = 1.0 - 0.099; // inside the timeout: nothing
+  EXPECT_FALSE(s.step(in).haptic_lost);
+  in.haptic_stamp_s = 1.0 - 0.101;
   const auto& out = s.step(in);
   EXPECT_FALSE(out.safe_stop);
-  EXPECT_TRUE(out.stop_teleoperation);
+  EXPECT_TRUE(out.haptic_lost);
+  EXPECT_TRUE(out.fade_haptics);
   // Only the force axis moves.
   EXPECT_DOUBLE_EQ(out.v_cp(1), in.v_cmd(1));
   EXPECT_EQ(out.v_cp(0), 0.0);
   EXPECT_EQ(out.v_cp(5), 0.0);
-  auto h = nominal(1.001);
+  // Fresh data again: still degraded until the operator resets.
+  in = nominal(1.2);
+  in.teleoperation_active = true;
+  EXPECT_TRUE(s.step(in).haptic_lost);
+  EXPECT_EQ(s.last().v_cp(0), 0.0);
+  EXPECT_TRUE(s.reset(5.0));
+  EXPECT_FALSE(s.step(in).haptic_lost);
+  EXPECT_FALSE(s.last().fade_haptics);
+
+  // No new elastogram during haptic feedback: fade, no SafeStop, latched.
+  auto h = nominal(2.0);
   h.haptics_active = true;
-  h.rf_stamp_s = 1.001 - 0.25;
+  h.rf_stamp_s = 2.0 - 0.199;
+  EXPECT_FALSE(s.step(h).fade_haptics);
+  h.rf_stamp_s = 2.0 - 0.201;
   EXPECT_TRUE(s.step(h).fade_haptics);
+  EXPECT_FALSE(s.last().haptic_lost);
   EXPECT_FALSE(s.last().safe_stop);
+  h.rf_stamp_s = 2.0;
+  EXPECT_TRUE(s.step(h).fade_haptics);
+  // Outside haptic feedback an old elastogram is no fault.
+  Supervisor q{SupervisorParams{}};
+  auto p = nominal(3.0);
+  p.rf_stamp_s = 0.0;
+  EXPECT_FALSE(q.step(p).fade_haptics);
 }
 
 TEST(Supervisor, SpeedAndAccelerationLimitsPreserveDirection) {
@@ -153,7 +247,7 @@ TEST(Supervisor, SpeedAndAccelerationLimitsPreserveDirection) {
   in.v_cmd << 0.3, 0.0, 0.4, 0.0, 0.0, 0.0; // 0.5 m/s
   geometry::Vector6 out = geometry::Vector6::Zero();
   for (int k = 0; k < 200; ++k) {
-    in.t_s = in.force_stamp_s = in.haptic_stamp_s = in.rf_stamp_s = 1e-3 * k;
+    in.t_s = in.force_stamp_s = in.robot_stamp_s = in.haptic_stamp_s = in.rf_stamp_s = 1e-3 * k;
     const geometry::Vector6 prev = out;
     out = s.step(in).v_cp;
     EXPECT_LE((out - prev).head<3>().norm(), p.max_linear_acceleration_m_per_s2 * 1e-3 + 1e-12);

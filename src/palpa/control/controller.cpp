@@ -1,5 +1,6 @@
 #include "palpa/control/controller.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -28,8 +29,18 @@ FusedController::FusedController(const ControllerParams& params)
 
 void FusedController::engage_palpation(double t_s, double f_meas_N) noexcept {
   engaged_ = true;
+  holding_ = false;
   t_engage_s_ = t_s;
   f_engage_N_ = std::isfinite(f_meas_N) ? f_meas_N : 0.0;
+}
+
+void FusedController::hold_force(double t_s) noexcept {
+  if (!engaged_ || holding_) {
+    return;
+  }
+  holding_ = true;
+  f_engage_N_ = desired_force(params_.palpation, t_s - t_engage_s_, f_engage_N_).f_N; // from the set point
+  t_engage_s_ = t_s;
 }
 
 void FusedController::start_teleoperation(const geometry::Matrix4& b_M_h,
@@ -46,6 +57,7 @@ void FusedController::stop_teleoperation() noexcept {
 void FusedController::disengage() noexcept {
   engaged_ = false;
   teleop_ = false;
+  holding_ = false;
 }
 
 const ControllerOutput& FusedController::step(const ControllerInput& in) noexcept {
@@ -60,7 +72,10 @@ const ControllerOutput& FusedController::step(const ControllerInput& in) noexcep
     out_.status = ControlStatus::not_engaged;
     return out_;
   }
-  out_.desired = desired_force(params_.palpation, in.t_s - t_engage_s_, f_engage_N_); // Eq. (1)
+  const double tau = in.t_s - t_engage_s_;
+  // Eq. (1), or (holding) the engage ramp to F0 and F0 after it.
+  out_.desired =
+      desired_force(params_.palpation, holding_ ? std::min(tau, params_.palpation.ramp_s) : tau, f_engage_N_);
   out_.e_f_N = in.f_meas_N - out_.desired.f_N;
   out_.v_f = force_.velocity(in.f_meas_N, out_.desired); // Eq. (2)
 

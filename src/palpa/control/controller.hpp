@@ -8,6 +8,9 @@
 /// Lifecycle:
 ///  - `engage_palpation(t, f)` starts the desired-force profile from the
 ///    force measured at time t (palpation.hpp);
+///  - `hold_force(t)` (degraded: the haptic device fell silent) ramps the set
+///    point from its current value to F0 and holds it there, no oscillation,
+///    until the next `engage_palpation`;
 ///  - `start_teleoperation(b_M_h, br_M_cp)` records b_M_h0 and br_M_cp0
 ///    (Eq. 3-4); `stop_teleoperation()` sets ṽ_te = 0 (haptic mode);
 ///  - `step(input)` returns v_p, the twist to apply to F_cp, in F_cp.
@@ -64,6 +67,7 @@ public:
   explicit FusedController(const ControllerParams& params);
 
   void engage_palpation(double t_s, double f_meas_N) noexcept;
+  void hold_force(double t_s) noexcept;
   void start_teleoperation(const geometry::Matrix4& b_M_h, const geometry::Matrix4& br_M_cp) noexcept;
   void stop_teleoperation() noexcept;
   void disengage() noexcept;
@@ -72,6 +76,7 @@ public:
 
   [[nodiscard]] bool engaged() const noexcept { return engaged_; }
   [[nodiscard]] bool teleoperation_active() const noexcept { return teleop_; }
+  [[nodiscard]] bool holding() const noexcept { return holding_; }
 
   /// One control tick. Real-time safe.
   [[nodiscard]] const ControllerOutput& step(const ControllerInput& in) noexcept;
@@ -85,6 +90,7 @@ private:
   ForceTask force_;
   bool engaged_ = false;
   bool teleop_ = false;
+  bool holding_ = false;
   double t_engage_s_ = 0.0;
   double f_engage_N_ = 0.0;
   TeleoperationPoses poses_{};

@@ -71,6 +71,12 @@ void validate_fault(const FaultSpec& f, const std::string& where) {
     throw std::invalid_argument(where + ": " + std::string(to_string(f.type)) + " needs a magnitude > 0 " +
                                 std::string(unit) + ", got " + std::to_string(f.magnitude));
   }
+  if ((f.type == FaultType::haptic_delay || f.type == FaultType::robot_lag) &&
+      f.magnitude > kMaxFaultDelay_s) {
+    throw std::invalid_argument(where + ": " + std::string(to_string(f.type)) + " magnitude " +
+                                std::to_string(f.magnitude) + " s: expected at most " +
+                                std::to_string(kMaxFaultDelay_s) + " s");
+  }
 }
 
 FaultSpec parse_fault(const std::string& text) {
@@ -104,6 +110,29 @@ FaultSpec parse_fault(const std::string& text) {
   }
   validate_fault(f, "fault '" + text + "'");
   return f;
+}
+
+std::string to_string(FaultMask m) {
+  std::string s;
+  for (const auto t : kAll) {
+    if ((m & bit(t)) != 0) {
+      if (!s.empty()) {
+        s += '+';
+      }
+      s += to_string(t);
+    }
+  }
+  return s;
+}
+
+FaultMask FaultSchedule::active_mask(double t_s) const noexcept {
+  FaultMask m = 0;
+  for (const auto& f : faults_) {
+    if (t_s >= f.start_s && t_s < f.start_s + f.duration_s) {
+      m = static_cast<FaultMask>(m | bit(f.type));
+    }
+  }
+  return m;
 }
 
 const FaultSpec* FaultSchedule::active(FaultType type, double t_s) const noexcept {

@@ -7,6 +7,23 @@
 /// robot_lag s, control_stall s) and must be absent or is ignored otherwise.
 /// Parsing allocates and throws (configure time); active() is real-time
 /// safe (a scan over the few entries).
+///
+/// What each fault does inside the simulated backends (sim/simulated_*.hpp),
+/// while it is active, and nothing once its window has passed:
+///   force_dropout     the sensor delivers no new sample (the last one ages)
+///   force_spike       the reading is M N higher than the truth (compression)
+///   force_bias_drift  the reading falls M N/s below the truth from start_s:
+///                     the dangerous sign, the controller presses harder
+///   force_nan         every reading is NaN
+///   haptic_dropout    the haptic device delivers no new sample
+///   haptic_delay      the haptic samples arrive M s late (stamped when taken)
+///   rf_dropout        the scanner delivers no frame
+///   rf_corrupt        every frame is uncorrelated noise (a broken link)
+///   robot_lag         robot states and commands both travel M s late
+///   control_stall     the control thread is blocked for M s, runs one tick,
+///                     is blocked again, ... until the window ends (one stall:
+///                     duration M); the world, the robot's own command
+///                     watchdog and the logger go on
 
 #include <cstdint>
 #include <string>
@@ -47,6 +64,18 @@ struct FaultSpec {
 /// the message (e.g. "scenario.yaml: faults[2]").
 void validate_fault(const FaultSpec& f, const std::string& where);
 
+/// Upper bound of the delay-like magnitudes (haptic_delay, robot_lag), s: the
+/// simulated links buffer this much history, allocated at configure time.
+inline constexpr double kMaxFaultDelay_s = 1.0;
+
+/// The active fault types at one instant, one bit per FaultType.
+using FaultMask = std::uint16_t;
+[[nodiscard]] constexpr FaultMask bit(FaultType t) noexcept {
+  return static_cast<FaultMask>(1U << static_cast<unsigned>(t));
+}
+/// "force_spike+rf_dropout" (FaultType order), "" for none.
+[[nodiscard]] std::string to_string(FaultMask m);
+
 class FaultSchedule {
 public:
   FaultSchedule() = default;
@@ -54,6 +83,8 @@ public:
 
   /// The first entry of `type` active at t, or nullptr. Real-time safe.
   [[nodiscard]] const FaultSpec* active(FaultType type, double t_s) const noexcept;
+  /// Every type active at t. Real-time safe.
+  [[nodiscard]] FaultMask active_mask(double t_s) const noexcept;
   [[nodiscard]] const std::vector<FaultSpec>& entries() const noexcept { return faults_; }
 
 private:

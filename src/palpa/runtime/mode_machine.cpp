@@ -10,6 +10,7 @@ const char* to_string(ModeEvent e) noexcept {
   case ModeEvent::stop: return "stop";
   case ModeEvent::fault: return "fault";
   case ModeEvent::reset: return "reset";
+  case ModeEvent::haptic_lost: return "haptic_lost";
   }
   return "unknown";
 }
@@ -22,6 +23,7 @@ const char* to_string(Refusal r) noexcept {
   case Refusal::already_in_mode: return "already in the requested mode";
   case Refusal::in_safe_stop: return "in safe stop: only an operator reset leaves it";
   case Refusal::not_in_safe_stop: return "reset is only accepted in safe stop";
+  case Refusal::haptic_not_in_use: return "the haptic device is not in use";
   }
   return "unknown";
 }
@@ -71,6 +73,15 @@ ModeResult ModeMachine::request(double t_s, ModeEvent e, bool in_contact) noexce
     } else {
       to = Mode::idle;
       a.disengage = true;
+    }
+    break;
+  case ModeEvent::haptic_lost:
+    if (from != Mode::teleoperation && from != Mode::haptic_feedback) {
+      refusal = Refusal::haptic_not_in_use;
+    } else {
+      to = Mode::palpation;
+      a.stop_teleoperation = true;
+      a.hold_force = true;
     }
     break;
   case ModeEvent::start_palpation:

@@ -7,6 +7,7 @@
 ///   Idle ──start──▶ Palpation ──button 1──▶ Teleoperation ◀──button 1/2──▶ HapticFeedback
 ///                   (force control only)    (Palpation ──button 2──▶ HapticFeedback too)
 ///   any ──stop or fault──▶ SafeStop ──operator reset──▶ Idle
+///   Teleoperation, HapticFeedback ──haptic lost──▶ Palpation (holding F0)
 ///
 /// Teleoperation and HapticFeedback need contact (the caller says whether
 /// the probe is in contact); a request that is not allowed is refused with a
@@ -32,16 +33,18 @@ enum class ModeEvent : std::uint8_t {
   stop,                 ///< operator stop request
   fault,                ///< supervisor fault
   reset,                ///< operator reset (leaves SafeStop only)
+  haptic_lost,          ///< supervisor: the haptic device fell silent while in use
 };
 [[nodiscard]] const char* to_string(ModeEvent e) noexcept;
 
 enum class Refusal : std::uint8_t {
   none,
-  not_palpating,    ///< teleoperation or haptics requested before palpation started
-  no_contact,       ///< teleoperation or haptics requested without contact
-  already_in_mode,  ///< requested the current mode
-  in_safe_stop,     ///< only an operator reset leaves SafeStop
-  not_in_safe_stop, ///< reset outside SafeStop
+  not_palpating,     ///< teleoperation or haptics requested before palpation started
+  no_contact,        ///< teleoperation or haptics requested without contact
+  already_in_mode,   ///< requested the current mode
+  in_safe_stop,      ///< only an operator reset leaves SafeStop
+  not_in_safe_stop,  ///< reset outside SafeStop
+  haptic_not_in_use, ///< haptic_lost outside teleoperation and haptic feedback
 };
 [[nodiscard]] const char* to_string(Refusal r) noexcept;
 
@@ -52,6 +55,7 @@ struct ModeActions {
   bool stop_teleoperation = false;       ///< ṽ_te = 0 (Section III-B)
   bool record_haptic_reference = false;  ///< handler reference for the ROI (Eq. 18)
   bool hold_robot = false;               ///< SafeStop: zero twist (or retract, per cause)
+  bool hold_force = false;               ///< palpation holds F0, no oscillation (haptic lost)
   bool disengage = false;                ///< back to Idle
 };
 

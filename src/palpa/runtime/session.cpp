@@ -40,6 +40,7 @@ using WallClock = std::chrono::steady_clock;
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
 
 Eigen::Isometry3d to_iso(const Matrix4& M) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -137,6 +138,7 @@ private:
 /// What the imaging side needs about one acquired frame.
 struct FrameInfo {
   double t_s = 0.0;
+  sim::ScannerFault fault{}; ///< injected for this frame
   double indentation_m = 0.0;
   Eigen::Isometry3d ph_M_cp = Eigen::Isometry3d::Identity();
   std::shared_ptr<const sim::ContactSolution> solution;
@@ -171,13 +173,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     cfg.duration_s = std::min(cfg.duration_s, *opt.duration_s);
   }
-  if (!cfg.faults.empty()) {
-    // Accepted by the loader (the format is settled) but not acted on yet: say
-    // so rather than run a session that silently ignores them.
-    throw io::ConfigError(fmt::format("{}: key 'faults' lists {} fault(s): fault injection in the simulated "
-                                      "backends is not implemented yet; remove the list",
-                                      cfg.source.string(), cfg.faults.size()));
-  }
+  const FaultSchedule faults(cfg.faults);
   const double rate_hz = cfg.controller.palpation.rate_hz;
   const double dt = 1.0 / rate_hz;
   const std::filesystem::path out = opt.out_dir;
@@ -231,6 +227,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   rp.q0 = ik.q;
   rp.actuator_time_constant_s = cfg.robot.actuator_time_constant_s;
   rp.dls = cfg.robot.dls;
+  rp.command_timeout_s = cfg.robot.command_timeout_s;
   sim::SimulatedRobot robot(rp);
   robot.configure();
 
@@ -293,6 +290,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     sp.workspace_max_br = Vector3(c.x() + hx, c.y() + hz, c.z() + 0.20);
     sp.surface_normal_br = Vector3(0.0, 0.0, -1.0);
   }
+  sp.contact_force_N = cfg.contact_threshold_N;
   Supervisor supervisor(sp);
   ModeMachine modes;
 
@@ -343,12 +341,17 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   io::FloatMap truth = strain_tpl;
 
   double rf_ms_sum = 0.0;
+  bool rf_produced = false;
+  int elasto_rejected = 0;          // outputs below min_valid_fraction, not published
+  double min_published_valid = 1.0; // smallest valid fraction that was published
   StageWorker rf_stage([&] {
     const auto t_start = WallClock::now();
     const auto done = [&] {
       rf_ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count();
     };
-    if (!scanner.acquire(rf_job.t_s, *rf_job.solution, rf_job.ph_M_cp)) {
+    scanner.inject(rf_job.fault);
+    rf_produced = scanner.acquire(rf_job.t_s, *rf_job.solution, rf_job.ph_M_cp);
+    if (!rf_produced && !rf_job.fault.dropout) {
       throw std::runtime_error(fmt::format("RF synthesis produced no frame at t = {:.3f} s", rf_job.t_s));
     }
     done();
@@ -362,6 +365,20 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     stage_has_output = r.has_output && r.status == elasto::Status::ok;
     if (!stage_has_output) {
       return;
+    }
+    {
+      // Quality gate: a map mostly of rejected (badly correlated) points is
+      // not published; the haptic loop keeps the last one and the
+      // supervisor's RF watchdog sees it age.
+      const auto& m = sequence.output().data;
+      const auto valid = std::count_if(m.begin(), m.end(), [](float v) { return std::isfinite(v); });
+      const double fraction = m.empty() ? 0.0 : static_cast<double>(valid) / static_cast<double>(m.size());
+      if (fraction < cfg.elasto.min_valid_fraction) {
+        stage_has_output = false;
+        ++elasto_rejected;
+        return;
+      }
+      min_published_valid = std::min(min_published_valid, fraction);
     }
     stage_out.data = sequence.output().data;
     stage_ref_strain = haptics::reference_strain(stage_out);
@@ -470,12 +487,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   auto world_step = [&](double clock_s) -> double {
     robot.advance(dt);
     haptic.advance(dt);
-    (void)robot.read(clock_s, rs);
-    const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * rs.br_M_cp);
+    // Physics on the true pose; the product sees what the robot's link delivers.
+    const Matrix4& br_M_cp_true = robot.true_state().br_M_cp;
+    const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * br_M_cp_true);
     const double d = sim::indentation_m(ph_M_cp);
     const double f_true = d > 0.0 ? solution->force_N(d) : 0.0;
-    const Matrix4 br_M_s = rs.br_M_cp * geometry::inverse(s_M_cp);
+    const Matrix4 br_M_s = br_M_cp_true * geometry::inverse(s_M_cp);
     sensor.sample(clock_s, f_true, geometry::rotation(br_M_s));
+    (void)robot.read(clock_s, rs);
     return f_true;
   };
   {
@@ -529,6 +548,28 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   long tick = 0;
   SessionTelemetry row;
   double f_true = 0.0;
+  long stalled_ticks = 0;  // control ticks not run in the current stall
+  long missed_periods = 0; // to report at the next control tick
+  long watchdog_ticks = 0; // ticks the robot's command watchdog held the arm
+  std::size_t next_reset = 0;
+  std::vector<double> resets = cfg.timeline.resets_s;
+  std::sort(resets.begin(), resets.end());
+  // Per injected fault: when it began, the supervisor's first reaction, the
+  // peak true force from its start to the end of the run.
+  struct FaultReaction {
+    long start_tick = -1;
+    long reaction_tick = -1;
+    const char* reaction = "";
+    double peak_f_true_N = 0.0;
+    double peak_f_meas_N = -kInf;
+  };
+  std::vector<FaultReaction> reactions(faults.entries().size());
+  const auto supervisor_state = [](const SupervisorOutput& o) {
+    return o.safe_stop      ? to_string(o.fault)
+           : o.haptic_lost  ? "haptic_lost"
+           : o.fade_haptics ? "haptics_faded"
+                            : "";
+  };
   double last_progress = -1e9; // a first line at t = 0
 
   for (; tick < timeline_ticks; ++tick) {
@@ -538,28 +579,56 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       interrupted = true;
       break;
     }
-    bool overrun = false;
     if (opt.realtime) {
       // The timeline is paced; the start-up calibration before it is not.
+      // A tick that starts a period or more late has missed those periods.
       const auto due =
           wall_timeline0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(t));
       const auto now = WallClock::now();
       if (now < due) {
         std::this_thread::sleep_until(due);
       } else {
-        overrun = now - due > std::chrono::duration<double>(dt);
+        missed_periods += static_cast<long>(std::chrono::duration<double>(now - due).count() / dt);
       }
+    }
+
+    // Injected faults act inside the simulated devices (faults.hpp).
+    const FaultMask injected = faults.active_mask(t);
+    const auto on = [&](FaultType f) { return (injected & bit(f)) != 0; };
+    {
+      sim::ForceSensorFault sf;
+      sf.dropout = on(FaultType::force_dropout);
+      sf.nan = on(FaultType::force_nan);
+      if (const FaultSpec* f = faults.active(FaultType::force_spike, t)) {
+        sf.offset_N += f->magnitude;
+      }
+      if (const FaultSpec* f = faults.active(FaultType::force_bias_drift, t)) {
+        sf.offset_N -= f->magnitude * (t - f->start_s);
+      }
+      sensor.inject(sf);
+      sim::HapticLinkFault hf;
+      hf.dropout = on(FaultType::haptic_dropout);
+      if (const FaultSpec* f = faults.active(FaultType::haptic_delay, t)) {
+        hf.delay_s = f->magnitude;
+      }
+      haptic.inject(hf);
+      sim::RobotLinkFault rl;
+      if (const FaultSpec* f = faults.active(FaultType::robot_lag, t)) {
+        rl.lag_s = f->magnitude;
+      }
+      robot.inject(rl);
     }
 
     // World physics, then the devices' new samples.
     f_true = world_step(clock);
+    watchdog_ticks += robot.command_timed_out() ? 1 : 0;
 
     // Imaging pipeline at the frame boundary (see session.hpp).
     if (clock + 1e-9 >= next_frame_clock) {
       if (rf_pending) {
         rf_stage.wait();
         rf_pending = false;
-        ++rf_frames;
+        rf_frames += rf_produced ? 1 : 0;
       }
       if (elasto_pending) {
         elasto_stage.wait();
@@ -593,7 +662,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         elasto_pending = true;
       }
       // The section under the probe may have moved: re-solve before the next frame.
-      const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * rs.br_M_cp);
+      const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * robot.true_state().br_M_cp);
       try {
         if (sim::section_changed(world.fem, solution->section, sim::section_for(world.phantom, ph_M_cp))) {
           solution = solve(ph_M_cp);
@@ -607,16 +676,48 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       rf_job.ph_M_cp = ph_M_cp;
       rf_job.indentation_m = sim::indentation_m(ph_M_cp);
       rf_job.solution = solution;
+      rf_job.fault.dropout = faults.active(FaultType::rf_dropout, next_frame_clock - clock0) != nullptr;
+      rf_job.fault.corrupt = faults.active(FaultType::rf_corrupt, next_frame_clock - clock0) != nullptr;
       rf_stage.submit();
       rf_pending = true;
       next_frame_clock += frame_period;
     }
 
+    for (std::size_t i = 0; i < reactions.size(); ++i) {
+      auto& r = reactions[i];
+      if (r.start_tick < 0 && t >= faults.entries()[i].start_s) {
+        r.start_tick = tick;
+      }
+      if (r.start_tick >= 0) {
+        r.peak_f_true_N = std::max(r.peak_f_true_N, f_true);
+      }
+    }
+
+    const FaultSpec* stall = faults.active(FaultType::control_stall, t);
+    if (stall != nullptr &&
+        std::fmod(t - stall->start_s, stall->magnitude + dt) < stall->magnitude - 0.5 * dt) {
+      // The control thread does not run: no read, no command (the robot's
+      // command watchdog stops the arm). The logger still records the
+      // world's truth; the product columns hold the last tick's values.
+      ++stalled_ticks;
+      row.control.t_s = t;
+      row.f_true = f_true;
+      row.injected = injected;
+      if (tick % log_every == 0) {
+        rows.push_back(row);
+      }
+      continue;
+    }
+    missed_periods += stalled_ticks;
+    stalled_ticks = 0;
+
     // ---- product side: read the interfaces --------------------------------
     const hw::Status fs = sensor.read(clock, wrench);
     const Matrix3 b_R_s = geometry::rotation(rs.br_M_cp * geometry::inverse(s_M_cp));
-    const double f_meas =
-        fs == hw::Status::ok ? control::compression_force_N(calib, b_R_s, wrench.w, s_M_cp) : kNaN;
+    // A stale sample still has its stamp: the supervisor judges its age.
+    const double f_meas = fs == hw::Status::ok || fs == hw::Status::stale
+                              ? control::compression_force_N(calib, b_R_s, wrench.w, s_M_cp)
+                              : kNaN;
     (void)haptic.read(clock, hs);
     const bool in_contact = f_meas > cfg.contact_threshold_N;
 
@@ -624,8 +725,19 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     if (!palpation_requested && t >= cfg.timeline.palpation_start_s) {
       palpation_requested = true;
       mr = modes.request(t, ModeEvent::start_palpation, in_contact);
-    } else {
+    } else if (!supervisor.last().haptic_lost) {
+      // (While the haptic device is lost its buttons are not believed.)
       mr = modes.buttons(t, hs.button[0], hs.button[1], in_contact);
+    }
+    for (; next_reset < resets.size() && t >= resets[next_reset]; ++next_reset) {
+      // Operator reset: clears the degraded states; leaves SafeStop (to Idle).
+      if (supervisor.reset(f_meas)) {
+        if (modes.mode() == Mode::safe_stop) {
+          (void)modes.request(t, ModeEvent::reset, in_contact);
+        } else if (ctrl.holding()) {
+          ctrl.engage_palpation(t, f_meas); // the oscillation resumes after the engage ramp
+        }
+      }
     }
     if (mr.accepted) {
       if (mr.actions.engage_palpation) {
@@ -660,11 +772,13 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     si.t_s = clock;
     si.f_meas_N = f_meas;
     si.force_stamp_s = wrench.t_s;
+    si.robot_stamp_s = rs.t_s;
     si.haptic_stamp_s = hs.t_s;
     si.rf_stamp_s = have_elastogram ? elastogram.timestamp_s : clock;
     si.teleoperation_active = ctrl.teleoperation_active();
     si.haptics_active = modes.mode() == Mode::haptic_feedback;
-    si.tick_overrun = overrun;
+    si.missed_periods = static_cast<int>(std::min<long>(missed_periods, 1000000));
+    missed_periods = 0;
     si.br_M_cp = rs.br_M_cp;
     si.v_cmd = co.status == control::ControlStatus::ok ? co.v_p : Vector6::Zero();
     const SupervisorOutput& so = supervisor.step(si);
@@ -673,6 +787,22 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       ctrl.disengage();
       if (n_faults < fault_events.size()) {
         fault_events[n_faults++] = {t, so.fault};
+      }
+    }
+    if (so.haptic_lost) {
+      const ModeResult lost = modes.request(t, ModeEvent::haptic_lost, in_contact);
+      if (lost.accepted) {
+        ctrl.stop_teleoperation();
+        ctrl.hold_force(t);
+      }
+    }
+    for (auto& r : reactions) {
+      if (r.start_tick >= 0) {
+        r.peak_f_meas_N = std::max(r.peak_f_meas_N, std::isfinite(f_meas) ? f_meas : -kInf);
+        if (r.reaction_tick < 0 && *supervisor_state(so) != '\0') {
+          r.reaction_tick = tick;
+          r.reaction = supervisor_state(so);
+        }
       }
     }
     (void)robot.write(clock, so.v_cp);
@@ -684,7 +814,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     if (haptic_on) {
       const Vector3 dh = geometry::translation(geometry::inverse(b_M_href) * hs.b_M_h);
       haptics::HapticInput hin{clock, dh.x(), dh.y(), dh.z()};
-      const haptics::HapticOutput& ho = renderer.tick(hin, have_elastogram ? &elastogram : nullptr);
+      const haptics::HapticOutput& ho =
+          renderer.tick(hin, have_elastogram && !so.fade_haptics ? &elastogram : nullptr);
       fz = ho.fz_N;
       op.path_state(t, path_index, repetition);
     }
@@ -705,7 +836,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     if (haptic_on) {
       metrics.haptic_sample(path_index, repetition, fz);
     }
-    if (tick % log_every == 0) {
+    {
+      // Filled every tick (a stall holds it), logged every log_every ticks.
       row.control = ControlTelemetry::from(t, mode, f_meas, rs.br_M_cp, co);
       row.haptic_on = haptic_on;
       row.roi_u = renderer.last().roi_u;
@@ -719,6 +851,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       row.f_true = f_true;
       row.k_est = K;
       row.fault = so.safe_stop ? to_string(so.fault) : "";
+      row.degraded = so.haptic_lost ? "haptic_lost" : so.fade_haptics ? "haptics_faded" : "";
+      row.injected = injected;
+      row.overruns = so.total_overruns;
+      row.indentation_m = so.indentation_m;
+    }
+    if (tick % log_every == 0) {
       rows.push_back(row);
     }
     if (opt.progress != nullptr && t - last_progress >= 10.0) {
@@ -731,7 +869,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   }
   if (rf_pending) {
     rf_stage.wait();
-    ++rf_frames;
+    rf_frames += rf_produced ? 1 : 0;
   }
   if (elasto_pending) {
     elasto_stage.wait();
@@ -844,6 +982,25 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
                                 rf_frames > 0 ? rf_ms_sum / rf_frames : 0.0, d.elasto_ms_per_frame));
   d.notes.push_back(fmt::format("elastogram latency to the haptic loop: {:.0f} ms (two frame periods)",
                                 2000.0 * frame_period));
+  d.notes.push_back(fmt::format("elastograms not published (valid fraction under {}): {}; smallest valid "
+                                "fraction published: {:.2f}",
+                                cfg.elasto.min_valid_fraction, elasto_rejected, min_published_valid));
+  d.notes.push_back(
+      fmt::format("control periods missed: {}; robot command watchdog holding the arm: {} ticks",
+                  supervisor.last().total_overruns, watchdog_ticks));
+  for (std::size_t i = 0; i < reactions.size(); ++i) {
+    const FaultSpec& f = faults.entries()[i];
+    const FaultReaction& r = reactions[i];
+    const std::string mag =
+        magnitude_unit(f.type).empty() ? "" : fmt::format(" {} {}", f.magnitude, magnitude_unit(f.type));
+    d.notes.push_back(fmt::format(
+        "injected {}{} on [{:.3f}, {:.3f}) s: {}; peak true force from its start {:.2f} N", to_string(f.type),
+        mag, f.start_s, f.start_s + f.duration_s,
+        r.start_tick < 0      ? std::string("never reached")
+        : r.reaction_tick < 0 ? std::string("no supervisor reaction")
+                              : fmt::format("{} after {} ticks", r.reaction, r.reaction_tick - r.start_tick),
+        r.peak_f_true_N));
+  }
   if (interrupted) {
     d.notes.push_back(
         fmt::format("interrupted at t = {:.3f} s (controlled stop)", static_cast<double>(tick) * dt));

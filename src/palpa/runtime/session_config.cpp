@@ -27,7 +27,7 @@ void read_robot(const YamlSection& top, const std::filesystem::path& base_dir, R
   const YamlSection s =
       top.section("robot", {"urdf", "base_link", "tip_link", "q_seed", "phantom_top_center_br_m",
                             "start_height_m", "sensor_offset_m", "probe_length_m", "actuator_time_constant_s",
-                            "dls_max_damping", "dls_singular_threshold"});
+                            "command_timeout_s", "dls_max_damping", "dls_singular_threshold"});
   std::string urdf;
   s.text("urdf", urdf);
   if (!urdf.empty()) {
@@ -42,6 +42,7 @@ void read_robot(const YamlSection& top, const std::filesystem::path& base_dir, R
   s.real("sensor_offset_m", r.sensor_offset_m, 0.0, 0.5);
   s.real("probe_length_m", r.probe_length_m, 0.0, 0.5, true);
   s.real("actuator_time_constant_s", r.actuator_time_constant_s, 0.0, 1.0);
+  s.real("command_timeout_s", r.command_timeout_s, 0.0, 1.0, true);
   s.real("dls_max_damping", r.dls.max_damping, 0.0, 1.0);
   s.real("dls_singular_threshold", r.dls.singular_threshold, 0.0, 1.0);
 }
@@ -88,12 +89,27 @@ void read_control(const YamlSection& top, SessionConfig& c) {
   o.real("max_N_per_m", c.stiffness_estimator.max_N_per_m, 1.0, 1e6);
   c.stiffness_estimator.initial_N_per_m = p.contact_stiffness_N_per_m;
 
-  const YamlSection v = top.section("supervisor", {"force_ceiling_N", "max_linear_speed_m_per_s",
-                                                   "max_angular_speed_rad_per_s", "max_tilt_rad"});
-  v.real("force_ceiling_N", c.supervisor.force_ceiling_N, 0.0, 100.0, true);
-  v.real("max_linear_speed_m_per_s", c.supervisor.max_linear_speed_m_per_s, 0.0, 1.0, true);
-  v.real("max_angular_speed_rad_per_s", c.supervisor.max_angular_speed_rad_per_s, 0.0, 5.0, true);
-  v.real("max_tilt_rad", c.supervisor.max_tilt_rad, 0.0, kPi / 2, true);
+  const YamlSection v =
+      top.section("supervisor", {"force_ceiling_N", "release_force_N", "retract_speed_m_per_s",
+                                 "max_linear_speed_m_per_s", "max_angular_speed_rad_per_s",
+                                 "max_linear_acceleration_m_per_s2", "max_angular_acceleration_rad_per_s2",
+                                 "max_tilt_rad", "max_indentation_m", "force_timeout_s", "robot_timeout_s",
+                                 "haptic_timeout_s", "rf_timeout_s", "max_consecutive_overruns"});
+  auto& sp = c.supervisor;
+  v.real("force_ceiling_N", sp.force_ceiling_N, 0.0, 100.0, true);
+  v.real("release_force_N", sp.release_force_N, 0.0, 100.0);
+  v.real("retract_speed_m_per_s", sp.retract_speed_m_per_s, 0.0, 0.1, true);
+  v.real("max_linear_speed_m_per_s", sp.max_linear_speed_m_per_s, 0.0, 1.0, true);
+  v.real("max_angular_speed_rad_per_s", sp.max_angular_speed_rad_per_s, 0.0, 5.0, true);
+  v.real("max_linear_acceleration_m_per_s2", sp.max_linear_acceleration_m_per_s2, 0.0, 100.0, true);
+  v.real("max_angular_acceleration_rad_per_s2", sp.max_angular_acceleration_rad_per_s2, 0.0, 1000.0, true);
+  v.real("max_tilt_rad", sp.max_tilt_rad, 0.0, kPi / 2, true);
+  v.real("max_indentation_m", sp.max_indentation_m, 0.0, 0.2, true);
+  v.real("force_timeout_s", sp.force_timeout_s, 0.0, 1.0, true);
+  v.real("robot_timeout_s", sp.robot_timeout_s, 0.0, 1.0, true);
+  v.real("haptic_timeout_s", sp.haptic_timeout_s, 0.0, 10.0, true);
+  v.real("rf_timeout_s", sp.rf_timeout_s, 0.0, 10.0, true);
+  v.integer("max_consecutive_overruns", sp.max_consecutive_overruns, 1, 100000);
 }
 
 void read_haptic(const YamlSection& top, SessionConfig& c) {
@@ -115,9 +131,10 @@ void read_haptic(const YamlSection& top, SessionConfig& c) {
 }
 
 void read_elasto(const YamlSection& top, SessionConfig& c) {
-  const YamlSection s = top.section("elasto", {"window_length_m", "window_overlap", "strain_kernel_length_m",
-                                               "min_correlation", "pairing", "band_min_strain",
-                                               "band_max_strain", "history_frames", "score_every_frames"});
+  const YamlSection s =
+      top.section("elasto", {"window_length_m", "window_overlap", "strain_kernel_length_m", "min_correlation",
+                             "pairing", "band_min_strain", "band_max_strain", "history_frames",
+                             "score_every_frames", "min_valid_fraction"});
   auto& e = c.elasto.estimator;
   s.real("window_length_m", e.window_length_m, 1e-4, 0.02);
   s.real("window_overlap", e.window_overlap, 0.0, 0.95);
@@ -130,13 +147,15 @@ void read_elasto(const YamlSection& top, SessionConfig& c) {
   s.real("band_max_strain", c.elasto.sequence.band_max_strain, 0.0, 0.2, true);
   s.integer("history_frames", c.elasto.sequence.history_frames, 1, 256);
   s.integer("score_every_frames", c.elasto.score_every_frames, 1, 100000);
+  s.real("min_valid_fraction", c.elasto.min_valid_fraction, 0.0, 1.0);
 }
 
 void read_operator(const YamlSection& top, SessionConfig& c) {
   const YamlSection s =
       top.section("operator", {"palpation_start_s", "teleoperation_button_s", "handler_segments",
-                               "haptic_button_s", "button_hold_s", "haptic_path"});
+                               "haptic_button_s", "button_hold_s", "haptic_path", "resets_s"});
   auto& t = c.timeline;
+  s.reals("resets_s", t.resets_s, 0, 64, 0.0, 1e5);
   s.real("palpation_start_s", t.palpation_start_s, 0.0, 1e5);
   s.real("teleoperation_button_s", t.teleoperation_button_s, 0.0, 1e5);
   s.real("haptic_button_s", t.haptic_button_s, 0.0, 1e5);

@@ -11,7 +11,8 @@
 ///   session:     duration_s, log_period_s, seed
 ///   robot:       urdf, base_link, tip_link, q_seed, phantom_top_center_br_m,
 ///                start_height_m, sensor_offset_m, probe_length_m,
-///                actuator_time_constant_s, dls_max_damping, dls_singular_threshold
+///                actuator_time_constant_s, command_timeout_s, dls_max_damping,
+///                dls_singular_threshold
 ///   sensor:      mass_kg, com_s_m, force_bias_N, torque_bias_Nm,
 ///                force_noise_N, torque_noise_Nm
 ///   calibration: tilt_rad, move_s, settle_s, average_s
@@ -20,8 +21,11 @@
 ///                lambda_te_per_s, translation_scale, contact_threshold_N,
 ///                online_stiffness {enabled, lag_samples, forgetting,
 ///                min_N_per_m, max_N_per_m}
-///   supervisor:  force_ceiling_N, max_linear_speed_m_per_s,
-///                max_angular_speed_rad_per_s, max_tilt_rad
+///   supervisor:  force_ceiling_N, release_force_N, retract_speed_m_per_s,
+///                max_linear_speed_m_per_s, max_angular_speed_rad_per_s,
+///                max_linear_acceleration_m_per_s2, max_angular_acceleration_rad_per_s2,
+///                max_tilt_rad, max_indentation_m, force_timeout_s, robot_timeout_s,
+///                haptic_timeout_s, rf_timeout_s, max_consecutive_overruns
 ///   haptic:      hand_mass_kg, hand_stiffness_N_per_m,
 ///                hand_damping_N_s_per_m, max_force_N, k_reference_N_per_m,
 ///                k_min_N_per_m, k_max_N_per_m, roi_width_m, roi_height_m,
@@ -29,12 +33,12 @@
 ///   elasto:      window_length_m, window_overlap, strain_kernel_length_m,
 ///                min_correlation, pairing (consecutive|band|persistence),
 ///                band_min_strain, band_max_strain, history_frames,
-///                score_every_frames
+///                score_every_frames, min_valid_fraction
 ///   operator:    palpation_start_s, teleoperation_button_s,
 ///                handler_segments [{start_s, end_s, translation_m, rotation_tu_rad}],
 ///                haptic_button_s, haptic_path {start_s, side_m, positions,
 ///                positions_per_s, repetitions, push_depth_m, push_ramp_s,
-///                roi_start_depth_m}
+///                roi_start_depth_m}, resets_s [operator reset presses, s]
 ///   snapshots:   [times in s]
 ///   faults:      [{type, start_s, duration_s, magnitude}]
 
@@ -68,6 +72,7 @@ struct RobotSetup {
   double sensor_offset_m = 0.03; ///< flange → force sensor, along z_e
   double probe_length_m = 0.15;  ///< force sensor → probe apex, along z_s
   double actuator_time_constant_s = 0.01;
+  double command_timeout_s = 0.01; ///< the robot stops when no command came for this long
   kinematics::DampedLeastSquaresParams dls{};
 };
 
@@ -100,12 +105,16 @@ struct OperatorTimeline {
   double haptic_button_s = 52.0;
   double button_hold_s = 0.2;
   HapticPath haptic_path{};
+  std::vector<double> resets_s; ///< operator reset presses (leave SafeStop, clear degraded states)
 };
 
 struct ElastoSetup {
   elasto::EstimatorParams estimator{};
   elasto::SequenceParams sequence{};
   int score_every_frames = 8; ///< SNRe/CNRe against the truth on every n-th frame
+  /// An elastogram with fewer valid (well-correlated) points than this
+  /// fraction of its map is not published to the haptic loop (corrupt RF).
+  double min_valid_fraction = 0.5;
 };
 
 struct SessionConfig {

@@ -22,6 +22,8 @@ const char* to_string(Fault f) noexcept {
   case Fault::pose_invalid: return "pose_invalid";
   case Fault::overrun: return "overrun";
   case Fault::operator_stop: return "operator_stop";
+  case Fault::robot_stale: return "robot_stale";
+  case Fault::indentation_limit: return "indentation_limit";
   }
   return "unknown";
 }
@@ -49,7 +51,11 @@ void SupervisorParams::validate() const {
           "surface_normal_br", surface_normal_br.norm(), "a unit vector");
   require(std::isfinite(max_tilt_rad) && max_tilt_rad > 0.0 && max_tilt_rad < 1.5, "max_tilt_rad",
           max_tilt_rad, "an angle in (0, 1.5) rad");
+  positive("max_indentation_m", max_indentation_m);
+  positive("contact_force_N", contact_force_N);
+  require(contact_force_N < force_ceiling_N, "contact_force_N", contact_force_N, "a force < force_ceiling_N");
   positive("force_timeout_s", force_timeout_s);
+  positive("robot_timeout_s", robot_timeout_s);
   positive("haptic_timeout_s", haptic_timeout_s);
   positive("rf_timeout_s", rf_timeout_s);
   require(max_consecutive_overruns >= 1, "max_consecutive_overruns", max_consecutive_overruns, ">= 1");
@@ -68,14 +74,21 @@ void Supervisor::enter(Fault f) noexcept {
 }
 
 bool Supervisor::reset(double f_meas_N) noexcept {
-  if (!out_.safe_stop || !(std::isfinite(f_meas_N) && f_meas_N < p_.force_ceiling_N)) {
+  if (out_.safe_stop && !(std::isfinite(f_meas_N) && f_meas_N < p_.force_ceiling_N)) {
     return false;
   }
-  out_.safe_stop = false;
-  out_.fault = Fault::none;
-  out_.consecutive_overruns = 0;
-  retracting_ = false;
-  v_prev_.setZero();
+  out_.haptic_lost = false;
+  out_.fade_haptics = false;
+  if (out_.safe_stop) {
+    out_.safe_stop = false;
+    out_.fault = Fault::none;
+    out_.consecutive_overruns = 0;
+    retracting_ = false;
+    retracting_to_contact_ = false;
+    have_contact_ = false;
+    out_.indentation_m = 0.0;
+    v_prev_.setZero();
+  }
   return true;
 }
 
@@ -141,10 +154,10 @@ Vector6 Supervisor::shape(const SupervisorInput& in) noexcept {
 
 const SupervisorOutput& Supervisor::step(const SupervisorInput& in) noexcept {
   out_.limited = false;
-  // Overrun bookkeeping.
-  if (in.tick_overrun) {
-    ++out_.consecutive_overruns;
-    ++out_.total_overruns;
+  // Overrun bookkeeping: every missed period counts.
+  if (in.missed_periods > 0) {
+    out_.consecutive_overruns += in.missed_periods;
+    out_.total_overruns += in.missed_periods;
   } else {
     out_.consecutive_overruns = 0;
   }
@@ -161,6 +174,20 @@ const SupervisorOutput& Supervisor::step(const SupervisorInput& in) noexcept {
   }
   if (!in.br_M_cp.allFinite()) {
     enter(Fault::pose_invalid);
+  } else if (!(in.t_s - in.robot_stamp_s <= p_.robot_timeout_s)) {
+    enter(Fault::robot_stale);
+  } else {
+    // Indentation below the first contact, along the surface normal.
+    const double depth = p_.surface_normal_br.dot(geometry::translation(in.br_M_cp));
+    if (!have_contact_ && force_finite && in.f_meas_N > p_.contact_force_N) {
+      have_contact_ = true;
+      contact_depth_m_ = depth;
+    }
+    out_.indentation_m = have_contact_ ? depth - contact_depth_m_ : 0.0;
+    if (out_.indentation_m > p_.max_indentation_m) {
+      enter(Fault::indentation_limit);
+      retracting_to_contact_ = true;
+    }
   }
   if (!in.v_cmd.allFinite()) {
     enter(Fault::command_invalid);
@@ -171,9 +198,14 @@ const SupervisorOutput& Supervisor::step(const SupervisorInput& in) noexcept {
   if (in.stop_requested) {
     enter(Fault::operator_stop);
   }
-  // Degraded modes (no SafeStop).
-  out_.stop_teleoperation = in.teleoperation_active && !(in.t_s - in.haptic_stamp_s <= p_.haptic_timeout_s);
-  out_.fade_haptics = in.haptics_active && !(in.t_s - in.rf_stamp_s <= p_.rf_timeout_s);
+  // Degraded modes (no SafeStop), latched until reset().
+  if ((in.teleoperation_active || in.haptics_active) &&
+      !(in.t_s - in.haptic_stamp_s <= p_.haptic_timeout_s)) {
+    out_.haptic_lost = true;
+  }
+  if (out_.haptic_lost || (in.haptics_active && !(in.t_s - in.rf_stamp_s <= p_.rf_timeout_s))) {
+    out_.fade_haptics = true;
+  }
 
   if (out_.safe_stop) {
     out_.v_cp.setZero();
@@ -182,9 +214,14 @@ const SupervisorOutput& Supervisor::step(const SupervisorInput& in) noexcept {
     } else {
       retracting_ = false;
     }
+    if (retracting_to_contact_ && in.br_M_cp.allFinite() && out_.indentation_m > 0.0) {
+      out_.v_cp(1) = -p_.retract_speed_m_per_s;
+    } else {
+      retracting_to_contact_ = false;
+    }
   } else {
     Vector6 cmd = in.v_cmd;
-    if (out_.stop_teleoperation) {
+    if (out_.haptic_lost) {
       // Keep only the force axis (palpation holds): the teleoperation part
       // of v_p lies in the other five directions (Eq. 10-11).
       cmd = Vector6::Zero();

@@ -11,15 +11,27 @@
 ///  - force above the ceiling: SafeStop, retract along −y_cp at
 ///    `retract_speed_m_per_s` until the force falls under `release_force_N`,
 ///    then hold still;
-///  - force data stale (older than `force_timeout_s`) or non-finite, a
-///    non-finite command or pose, too many consecutive tick overruns, an
-///    operator stop: SafeStop, hold still (zero twist);
-///  - haptic data stale (older than `haptic_timeout_s`) during
-///    teleoperation: degraded, `stop_teleoperation` (palpation holds F0);
-///  - no RF frame for `rf_timeout_s`: degraded, `fade_haptics`.
-/// SafeStop is left only by reset() (the operator's), and only once the
-/// force is back under the ceiling. Joint limits are enforced by the robot
-/// backend, which knows the kinematics.
+///  - indentation deeper than `max_indentation_m` below the first contact
+///    (along the surface normal): SafeStop, retract along −y_cp back to the
+///    contact depth, then hold. This bounds what the patient feels whatever
+///    the force sensor says (a sensor that under-reads makes the force loop
+///    press harder: its own reading cannot catch that). The contact depth is
+///    taken once per engagement, when the force first exceeds
+///    `contact_force_N`, and kept until reset(): re-taking it whenever the
+///    force falls would follow a drifting sensor down;
+///  - force data stale (older than `force_timeout_s`) or non-finite, robot
+///    state stale (older than `robot_timeout_s`), a non-finite command or
+///    pose, `max_consecutive_overruns` missed periods in a row, an operator
+///    stop: SafeStop, hold still (zero twist);
+///  - haptic data stale (older than `haptic_timeout_s`) while teleoperation
+///    or haptic feedback uses the device: degraded, `haptic_lost`: the
+///    teleoperation stops, palpation holds F0, the haptic force fades;
+///  - during haptic feedback, no new elastogram for `rf_timeout_s`: degraded,
+///    `fade_haptics`.
+/// SafeStop and the degraded states are latched: they are left only by
+/// reset() (the operator's), SafeStop only once the force is back under the
+/// ceiling. Joint limits are enforced by the robot backend, which knows the
+/// kinematics.
 ///
 /// configure-time: the constructor validates (throws std::invalid_argument);
 /// step() is real-time safe (noexcept, fixed-size, no allocation).
@@ -39,6 +51,8 @@ enum class Fault : std::uint8_t {
   pose_invalid,
   overrun,
   operator_stop,
+  robot_stale,
+  indentation_limit,
 };
 [[nodiscard]] const char* to_string(Fault f) noexcept;
 
@@ -54,8 +68,11 @@ struct SupervisorParams {
   geometry::Vector3 workspace_min_br = geometry::Vector3(-0.3, -0.3, -0.1); ///< probe origin box, m
   geometry::Vector3 workspace_max_br = geometry::Vector3(0.3, 0.3, 0.3);
   geometry::Vector3 surface_normal_br = geometry::Vector3(0.0, 0.0, -1.0); ///< into the tissue
-  double max_tilt_rad = 0.6; ///< angle between y_cp and the inward surface normal
+  double max_tilt_rad = 0.6;       ///< angle between y_cp and the inward surface normal
+  double max_indentation_m = 0.02; ///< below the first contact, along the surface normal
+  double contact_force_N = 1.0;    ///< the first reading above this sets the contact depth
   double force_timeout_s = 0.005;
+  double robot_timeout_s = 0.005;
   double haptic_timeout_s = 0.1;
   double rf_timeout_s = 0.2;
   int max_consecutive_overruns = 5;
@@ -67,11 +84,12 @@ struct SupervisorInput {
   double t_s = 0.0;
   double f_meas_N = 0.0;       ///< s_f, along y_cp, positive in compression
   double force_stamp_s = 0.0;  ///< time of the force sample
+  double robot_stamp_s = 0.0;  ///< time of the robot state br_M_cp
   double haptic_stamp_s = 0.0; ///< time of the last haptic sample
-  double rf_stamp_s = 0.0;     ///< time of the last RF frame
+  double rf_stamp_s = 0.0;     ///< RF frame time of the elastogram the haptic loop renders
   bool teleoperation_active = false;
   bool haptics_active = false;
-  bool tick_overrun = false;   ///< the previous tick overran its period
+  int missed_periods = 0;      ///< control periods missed since the previous tick (0: on time)
   bool stop_requested = false; ///< operator stop
   geometry::Matrix4 br_M_cp = geometry::Matrix4::Identity();
   geometry::Vector6 v_cmd = geometry::Vector6::Zero(); ///< the controller's v_p, in F_cp
@@ -80,10 +98,11 @@ struct SupervisorInput {
 struct SupervisorOutput {
   geometry::Vector6 v_cp = geometry::Vector6::Zero(); ///< the twist to send to the robot
   bool safe_stop = false;
-  Fault fault = Fault::none;       ///< latched cause while in SafeStop
-  bool stop_teleoperation = false; ///< degraded: haptic data stale
-  bool fade_haptics = false;       ///< degraded: RF stale
-  bool limited = false;            ///< a fixture or limit changed the command this tick
+  Fault fault = Fault::none;  ///< latched cause while in SafeStop
+  bool haptic_lost = false;   ///< degraded, latched: haptic data stale while in use
+  bool fade_haptics = false;  ///< degraded, latched: haptic_lost, or no new elastogram in haptic feedback
+  double indentation_m = 0.0; ///< below the contact depth (0 before the first contact)
+  bool limited = false;       ///< a fixture or limit changed the command this tick
   int consecutive_overruns = 0;
   long total_overruns = 0;
 };
@@ -95,8 +114,9 @@ public:
   /// One control tick. Real-time safe.
   [[nodiscard]] const SupervisorOutput& step(const SupervisorInput& in) noexcept;
 
-  /// Operator reset: leaves SafeStop if the force is under the ceiling.
-  /// Returns whether it did.
+  /// Operator reset: clears the degraded latches, and leaves SafeStop if the
+  /// force is under the ceiling (forgetting the contact depth). Returns
+  /// false, changing nothing, when the force forbids it.
   bool reset(double f_meas_N) noexcept;
 
   [[nodiscard]] const SupervisorOutput& last() const noexcept { return out_; }
@@ -109,7 +129,10 @@ private:
   double dt_ = 1e-3;
   SupervisorOutput out_{};
   geometry::Vector6 v_prev_ = geometry::Vector6::Zero();
-  bool retracting_ = false;
+  bool retracting_ = false;            ///< force ceiling: back out until the force is released
+  bool retracting_to_contact_ = false; ///< indentation limit: back out to the contact depth
+  bool have_contact_ = false;
+  double contact_depth_m_ = 0.0; ///< n · p at the first contact
 };
 
 } // namespace palpa::runtime

@@ -1,4 +1,5 @@
 #include "palpa/runtime/telemetry.hpp"
+#include "palpa/runtime/faults.hpp"
 
 #include <fmt/format.h>
 #include <iterator>
@@ -81,8 +82,9 @@ const std::array<std::string_view, kSessionColumnCount>& session_columns() noexc
     for (const auto name : control_columns()) {
       c[i++] = name;
     }
-    for (const std::string_view name : {"roi_u", "roi_v", "strain_roi", "k_rendered", "haptic_fz", "frame_id",
-                                        "path_index", "repetition", "f_true", "k_est", "fault"}) {
+    for (const std::string_view name :
+         {"roi_u", "roi_v", "strain_roi", "k_rendered", "haptic_fz", "frame_id", "path_index", "repetition",
+          "f_true", "k_est", "fault", "degraded", "injected", "overruns", "indentation"}) {
       c[i++] = name;
     }
     return c;
@@ -112,7 +114,8 @@ void write_session_row(std::ostream& os, const SessionTelemetry& r) {
   } else {
     fmt::format_to(std::back_inserter(b), ",,");
   }
-  fmt::format_to(std::back_inserter(b), ",{:.9g},{:.9g},{}", r.f_true, r.k_est, r.fault);
+  fmt::format_to(std::back_inserter(b), ",{:.9g},{:.9g},{},{},{},{},{:.9g}", r.f_true, r.k_est, r.fault,
+                 r.degraded, to_string(static_cast<FaultMask>(r.injected)), r.overruns, r.indentation_m);
   os.write(b.data(), static_cast<std::streamsize>(b.size()));
 }
 

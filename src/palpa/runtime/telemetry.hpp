@@ -63,7 +63,13 @@ inline constexpr std::size_t kControlColumnCount = 37;
 ///   repetition        repetition 0..repetitions-1; empty outside the repetitions
 ///   f_true            the simulated world's true contact force along the probe axis, N
 ///   k_est             K in Eq. (2) this tick, N/m (the online estimate when it runs)
-///   fault             the supervisor's latched fault; empty when none
+///   fault             the supervisor's latched fault (SafeStop cause); empty when none
+///   degraded          latched degraded state: haptic_lost (teleoperation stopped,
+///                     palpation holding F0, haptic force off) or haptics_faded
+///                     (no new elastogram); empty when none
+///   injected          simulated faults active this tick ("force_spike+rf_dropout"); empty when none
+///   overruns          control periods missed so far (stalls, late ticks)
+///   indentation       the supervisor's probe depth below the first contact, m (0 before it)
 /// Plain data: filled in the 1 kHz loop without allocation, formatted later.
 struct SessionTelemetry {
   ControlTelemetry control{};
@@ -75,10 +81,14 @@ struct SessionTelemetry {
   int repetition = -1;
   double f_true = 0.0;
   double k_est = 0.0;
-  const char* fault = ""; ///< a static string (runtime::to_string(Fault)), "" = none
+  const char* fault = "";     ///< a static string (runtime::to_string(Fault)), "" = none
+  const char* degraded = "";  ///< a static string, "" = none
+  std::uint16_t injected = 0; ///< runtime::FaultMask
+  long overruns = 0;
+  double indentation_m = 0.0;
 };
 
-inline constexpr std::size_t kSessionColumnCount = kControlColumnCount + 11;
+inline constexpr std::size_t kSessionColumnCount = kControlColumnCount + 15;
 [[nodiscard]] const std::array<std::string_view, kSessionColumnCount>& session_columns() noexcept;
 void write_session_header(std::ostream& os);
 /// One row (no newline).

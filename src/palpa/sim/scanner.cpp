@@ -14,7 +14,8 @@ const Scenario& checked(const Scenario& sc) {
 } // namespace
 
 SimulatedScanner::SimulatedScanner(const Scenario& sc)
-    : sim_(checked(sc)), frames_(sim_.make_frame()), period_s_(1.0 / sc.rf.frame_rate_hz) {}
+    : sim_(checked(sc)), frames_(sim_.make_frame()), period_s_(1.0 / sc.rf.frame_rate_hz),
+      noise_(static_cast<std::mt19937::result_type>(sc.rf.seed ^ 0x5eedU)) {}
 
 bool SimulatedScanner::acquire(double t_s, const ContactSolution& solution,
                                const Eigen::Isometry3d& ph_M_cp) noexcept {
@@ -24,17 +25,28 @@ bool SimulatedScanner::acquire(double t_s, const ContactSolution& solution,
   if (!active_ || t_s < (static_cast<double>(next_k_) - slack) * period_s_) {
     return false;
   }
+  // Next slot on the k / rate grid after t_s (late calls skip frames, never
+  // bunch them).
+  const auto k_now = static_cast<std::uint64_t>(std::floor(t_s / period_s_ + slack));
+  const auto k_next = std::max(next_k_ + 1, k_now + 1);
+  if (fault_.dropout) {
+    next_k_ = k_next; // the slot passes, nothing is delivered
+    return false;
+  }
   io::RfFrame& f = frames_.write_buffer();
   const double frame_t_s = static_cast<double>(next_k_) * period_s_;
   if (!sim_.synthesize(solution, ph_M_cp, frame_t_s, next_id_, f)) {
     return false;
   }
+  if (fault_.corrupt) {
+    std::uniform_int_distribution<int> any(-32768, 32767);
+    for (auto& v : f.data) {
+      v = static_cast<std::int16_t>(any(noise_));
+    }
+  }
   frames_.publish();
   ++next_id_;
-  // Next slot on the k / rate grid after t_s (late calls skip frames, never
-  // bunch them).
-  const auto k_now = static_cast<std::uint64_t>(std::floor(t_s / period_s_ + slack));
-  next_k_ = std::max(next_k_ + 1, k_now + 1);
+  next_k_ = k_next;
   return true;
 }
 

@@ -7,15 +7,26 @@
 /// readers get the newest frame through latest(). Frames cross threads
 /// through a TripleBuffer: acquire() and latest() never block each other.
 ///
+/// Faults (inject(), from the thread that calls acquire()): a dropout
+/// delivers no frame for the slots it covers; a corrupt link delivers frames
+/// of uncorrelated noise over the full int16 range (seeded).
+///
 /// The interface of hw/interfaces.hpp is used unchanged.
 
 #include <cstdint>
+#include <random>
 
 #include "palpa/hw/interfaces.hpp"
 #include "palpa/sim/rf.hpp"
 #include "palpa/sim/triple_buffer.hpp"
 
 namespace palpa::sim {
+
+/// Injected link faults (runtime/faults.hpp).
+struct ScannerFault {
+  bool dropout = false;
+  bool corrupt = false;
+};
 
 class SimulatedScanner final : public hw::UltrasoundScanner {
 public:
@@ -37,6 +48,8 @@ public:
   /// synthesising the skipped frames (nobody was reading them, e.g. during a
   /// start-up calibration). Never moves it back.
   void skip_until(double t_s) noexcept;
+  /// Faults for the following acquire() calls (same thread as acquire()).
+  void inject(const ScannerFault& f) noexcept { fault_ = f; }
   /// Reader side, real-time safe: copies the newest frame if its id is
   /// greater than `last_frame_id`.
   [[nodiscard]] hw::Status latest(double now_s, std::uint64_t last_frame_id,
@@ -52,6 +65,8 @@ private:
   double period_s_;
   std::uint64_t next_k_ = 0; ///< index of the next frame on the k * period grid
   std::uint64_t next_id_ = 1;
+  ScannerFault fault_{};
+  std::mt19937 noise_;
   bool active_ = false;
 };
 

@@ -2,6 +2,7 @@
 #include "palpa/util/require.hpp"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -43,11 +44,17 @@ geometry::Vector6 SimulatedForceSensor::ideal_wrench(double contact_N,
 }
 
 void SimulatedForceSensor::sample(double t_s, double contact_N, const geometry::Matrix3& b_R_s) noexcept {
+  if (fault_.dropout) {
+    return;
+  }
   latest_.t_s = t_s;
-  latest_.w = ideal_wrench(contact_N, b_R_s);
+  latest_.w = ideal_wrench(contact_N + fault_.offset_N, b_R_s);
   for (int i = 0; i < 3; ++i) {
     latest_.w(i) += p_.force_noise_N * unit_(rng_);
     latest_.w(3 + i) += p_.torque_noise_Nm * unit_(rng_);
+  }
+  if (fault_.nan) {
+    latest_.w.setConstant(std::numeric_limits<double>::quiet_NaN());
   }
   have_ = true;
 }

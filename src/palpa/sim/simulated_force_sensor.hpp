@@ -35,6 +35,13 @@ struct ProbeLoad {
   double gravity_m_per_s2 = 9.81;
 };
 
+/// Injected sensor faults (runtime/faults.hpp), set by the world each tick.
+struct ForceSensorFault {
+  bool dropout = false;  ///< no new sample: the last one ages
+  bool nan = false;      ///< every reading NaN
+  double offset_N = 0.0; ///< added to the contact force the sensor reads (spike > 0, drift < 0)
+};
+
 struct SimulatedForceSensorParams {
   geometry::Matrix4 s_M_cp = geometry::Matrix4::Identity();
   ProbeLoad load{};
@@ -59,6 +66,8 @@ public:
   void sample(double t_s, double contact_N, const geometry::Matrix3& b_R_s) noexcept;
 
   [[nodiscard]] hw::Status read(double now_s, hw::Wrench& out) noexcept override;
+  /// Faults applied to the following samples. Real-time safe.
+  void inject(const ForceSensorFault& f) noexcept { fault_ = f; }
 
   /// The wrench without noise for a contact force and orientation (for tests
   /// and for the truth columns of the telemetry).
@@ -70,6 +79,7 @@ private:
   std::mt19937 rng_;
   std::normal_distribution<double> unit_{0.0, 1.0};
   hw::Wrench latest_{};
+  ForceSensorFault fault_{};
   bool have_ = false;
   bool active_ = false;
 };

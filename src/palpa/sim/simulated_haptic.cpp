@@ -18,6 +18,9 @@ void SimulatedHapticParams::validate() const {
   positive("hand_damping_N_s_per_m", hand_damping_N_s_per_m);
   positive("max_force_N", max_force_N);
   positive("stale_after_s", stale_after_s);
+  if (link_history < 2) {
+    throw std::invalid_argument("haptic.link_history = " + std::to_string(link_history) + ": expected >= 2");
+  }
 }
 
 SimulatedHaptic::SimulatedHaptic(const SimulatedHapticParams& p, const OperatorScript& script)
@@ -29,6 +32,8 @@ void SimulatedHaptic::configure() {
   velocity_.setZero();
   f_ = 0.0;
   t_s_ = 0.0;
+  link_ = DelayLine<hw::HapticState>(p_.link_history);
+  deliver();
   configured_ = true;
 }
 
@@ -41,11 +46,8 @@ hw::Status SimulatedHaptic::read(double now_s, hw::HapticState& out) noexcept {
   if (!configured_) {
     return hw::Status::fault;
   }
-  out.t_s = t_s_;
-  out.b_M_h = b_M_h_;
-  out.button[0] = script_.button(0, t_s_);
-  out.button[1] = script_.button(1, t_s_);
-  return now_s - t_s_ > p_.stale_after_s ? hw::Status::stale : hw::Status::ok;
+  out = delivered_;
+  return now_s - out.t_s > p_.stale_after_s ? hw::Status::stale : hw::Status::ok;
 }
 
 hw::Status SimulatedHaptic::write_force(double now_s, double fz_N) noexcept {
@@ -75,6 +77,26 @@ void SimulatedHaptic::advance(double dt_s) noexcept {
                                   p_.hand_damping_N_s_per_m * velocity_ + f_ * z_h;
   velocity_ += (dt_s / p_.hand_mass_kg) * force; // semi-implicit Euler: velocity first
   b_M_h_ = geometry::make_pose(geometry::rotation(target), x + dt_s * velocity_);
+  deliver();
+}
+
+void SimulatedHaptic::deliver() noexcept {
+  hw::HapticState now;
+  now.t_s = t_s_;
+  now.b_M_h = b_M_h_;
+  now.button[0] = script_.button(0, t_s_);
+  now.button[1] = script_.button(1, t_s_);
+  link_.push(t_s_, now);
+  if (fault_.dropout) {
+    return; // the link delivers nothing: delivered_ ages
+  }
+  if (fault_.delay_s > 0.0) {
+    if (const hw::HapticState* late = link_.at_or_before(t_s_ - fault_.delay_s)) {
+      delivered_ = *late;
+    }
+    return;
+  }
+  delivered_ = now;
 }
 
 } // namespace palpa::sim

@@ -27,9 +27,47 @@ void SimulatedRobot::configure() {
                                   " rad: outside the limits of joint '" + l.name + "'");
     }
   }
+  if (!(std::isfinite(p_.command_timeout_s) && p_.command_timeout_s > 0.0)) {
+    throw std::invalid_argument("robot.command_timeout_s = " + std::to_string(p_.command_timeout_s) +
+                                ": expected a time > 0 s");
+  }
+  if (n > hw::RobotState::max_joints) {
+    throw std::invalid_argument(p_.urdf.string() + ": " + std::to_string(n) + " joints, at most " +
+                                std::to_string(hw::RobotState::max_joints) + " supported");
+  }
   q_ = p_.q0;
   dq_ = kinematics::JointVector::Zero(n);
   dq_cmd_ = kinematics::JointVector::Zero(n);
+  states_ = DelayLine<hw::RobotState>(p_.link_history);
+  commands_ = DelayLine<Command>(p_.link_history);
+  update_state();
+  delivered_ = state_;
+}
+
+void SimulatedRobot::update_state() noexcept {
+  state_.t_s = t_s_;
+  state_.br_M_cp = kin_->forward(q_) * p_.e_M_s * p_.s_M_cp;
+  state_.n_joints = kin_->dof();
+  state_.q.setZero();
+  state_.dq.setZero();
+  state_.q.head(state_.n_joints) = q_;
+  state_.dq.head(state_.n_joints) = dq_;
+  states_.push(t_s_, state_);
+  if (fault_.lag_s <= 0.0) {
+    delivered_ = state_;
+  } else if (const hw::RobotState* late = states_.at_or_before(t_s_ - fault_.lag_s)) {
+    delivered_ = *late;
+  } // else: nothing old enough has arrived yet; delivered_ ages
+}
+
+void SimulatedRobot::apply(const Command& c) noexcept {
+  applied_sent_s_ = c.sent_s;
+  arrived_s_ = t_s_;
+  if (!c.v_cp.allFinite()) {
+    dq_cmd_.setZero();
+    return;
+  }
+  last_ = kin_->joint_velocities(q_, p_.e_M_s * p_.s_M_cp, c.v_cp, p_.dls, dq_cmd_);
 }
 
 void SimulatedRobot::deactivate() {
@@ -41,32 +79,36 @@ hw::Status SimulatedRobot::read(double now_s, hw::RobotState& out) noexcept {
   if (!kin_) {
     return hw::Status::fault;
   }
-  out.t_s = t_s_;
-  out.br_M_cp = kin_->forward(q_) * p_.e_M_s * p_.s_M_cp;
-  out.n_joints = kin_->dof();
-  out.q.setZero();
-  out.dq.setZero();
-  out.q.head(out.n_joints) = q_;
-  out.dq.head(out.n_joints) = dq_;
-  return now_s - t_s_ > p_.stale_after_s ? hw::Status::stale : hw::Status::ok;
+  out = delivered_;
+  return now_s - out.t_s > p_.stale_after_s ? hw::Status::stale : hw::Status::ok;
 }
 
 hw::Status SimulatedRobot::write(double now_s, const hw::Vector6& v_cp) noexcept {
-  (void)now_s;
   if (!kin_ || !active_) {
     return hw::Status::fault;
   }
-  if (!v_cp.allFinite()) {
-    dq_cmd_.setZero();
-    return hw::Status::invalid;
+  const Command c{now_s, v_cp};
+  commands_.push(now_s, c);
+  if (fault_.lag_s <= 0.0) {
+    apply(c);
   }
-  last_ = kin_->joint_velocities(q_, p_.e_M_s * p_.s_M_cp, v_cp, p_.dls, dq_cmd_);
-  return hw::Status::ok;
+  return v_cp.allFinite() ? hw::Status::ok : hw::Status::invalid;
 }
 
 void SimulatedRobot::advance(double dt_s) noexcept {
   if (!kin_) {
     return;
+  }
+  if (fault_.lag_s > 0.0) {
+    // The newest command sent at least lag_s ago acts, once.
+    const Command* c = commands_.at_or_before(t_s_ - fault_.lag_s);
+    if (c != nullptr && c->sent_s > applied_sent_s_) {
+      apply(*c);
+    }
+  }
+  timed_out_ = t_s_ - arrived_s_ > p_.command_timeout_s;
+  if (timed_out_) {
+    dq_cmd_.setZero(); // the command watchdog: nobody is commanding, stop
   }
   const double alpha =
       p_.actuator_time_constant_s > 0.0 ? 1.0 - std::exp(-dt_s / p_.actuator_time_constant_s) : 1.0;
@@ -82,6 +124,7 @@ void SimulatedRobot::advance(double dt_s) noexcept {
     }
   }
   t_s_ += dt_s;
+  update_state();
 }
 
 } // namespace palpa::sim

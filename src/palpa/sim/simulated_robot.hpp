@@ -11,8 +11,17 @@
 /// The probe frame: br_M_cp = b_M_e(q) · e_M_s · s_M_cp (flange → force
 /// sensor → probe contact frame).
 ///
-/// configure() loads the URDF (throws, naming the file); read(), write()
-/// and advance() are real-time safe.
+/// Command watchdog (as on industrial controllers, e.g. a velocity command's
+/// time-out): when no command has arrived for `command_timeout_s`, the
+/// commanded joint velocity falls to zero, so the arm stops by itself when
+/// its commanding side falls silent.
+///
+/// Link faults (inject()): with a lag of M s, states and commands both
+/// travel M s late: read() returns the state taken M s ago, stamped when it
+/// was taken, and a command acts M s after write().
+///
+/// configure() loads the URDF (throws, naming the file); read(), write(),
+/// inject() and advance() are real-time safe.
 
 #include <filesystem>
 #include <memory>
@@ -20,6 +29,7 @@
 
 #include "palpa/hw/interfaces.hpp"
 #include "palpa/kinematics/robot_kinematics.hpp"
+#include "palpa/sim/delay_line.hpp"
 
 namespace palpa::sim {
 
@@ -32,7 +42,14 @@ struct SimulatedRobotParams {
   kinematics::JointVector q0;                               ///< initial joint positions
   double actuator_time_constant_s = 0.01;                   ///< τ of the joint velocity lag
   kinematics::DampedLeastSquaresParams dls{};
-  double stale_after_s = 0.005; ///< read() reports stale when advance() lags behind
+  double stale_after_s = 0.005;    ///< read() reports stale when the state is older
+  double command_timeout_s = 0.01; ///< no command for this long: stop (q̇_cmd = 0)
+  std::size_t link_history = 2048; ///< states and commands kept for a lagging link (1 s at 2 kHz)
+};
+
+/// Injected link fault (runtime/faults.hpp), set by the world each tick.
+struct RobotLinkFault {
+  double lag_s = 0.0;
 };
 
 class SimulatedRobot final : public hw::ProbeRobot {
@@ -48,8 +65,14 @@ public:
 
   /// Advances the simulated arm by dt_s (the lock-step clock calls it).
   void advance(double dt_s) noexcept;
+  void inject(const RobotLinkFault& f) noexcept { fault_ = f; }
+  /// Whether the command watchdog holds the arm (no command for command_timeout_s).
+  [[nodiscard]] bool command_timed_out() const noexcept { return timed_out_; }
 
   [[nodiscard]] const kinematics::JointVector& q() const noexcept { return q_; }
+  /// The simulator's truth now, not what the link delivers (the world's
+  /// physics uses it; the product reads read()).
+  [[nodiscard]] const hw::RobotState& true_state() const noexcept { return state_; }
   [[nodiscard]] geometry::Matrix4 e_M_cp() const noexcept { return p_.e_M_s * p_.s_M_cp; }
   [[nodiscard]] const kinematics::JointVelocityResult& last_resolution() const noexcept { return last_; }
   [[nodiscard]] bool at_joint_limit() const noexcept { return at_limit_; }
@@ -59,6 +82,20 @@ private:
   std::unique_ptr<kinematics::RobotKinematics> kin_;
   kinematics::JointVector q_, dq_, dq_cmd_;
   kinematics::JointVelocityResult last_{};
+  struct Command {
+    double sent_s = 0.0;
+    hw::Vector6 v_cp = hw::Vector6::Zero();
+  };
+  void apply(const Command& c) noexcept;
+  void update_state() noexcept;
+  RobotLinkFault fault_{};
+  DelayLine<hw::RobotState> states_;
+  DelayLine<Command> commands_;
+  hw::RobotState state_{};       ///< at t_s_
+  hw::RobotState delivered_{};   ///< what read() returns
+  double applied_sent_s_ = -1.0; ///< send time of the command acting now
+  double arrived_s_ = 0.0;       ///< when that command arrived
+  bool timed_out_ = false;
   double t_s_ = 0.0;
   bool active_ = false;
   bool at_limit_ = false;
