@@ -2,6 +2,7 @@
 // be absent, and bad input ends with a message naming it and a non-zero exit.
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -98,9 +99,10 @@ TEST(SimCli, BadInputIsNamedAndExitsNonZero) {
            Case{"sim --scenario " + kScenario + " --set robot.urdf=missing.urdf" + out, "missing.urdf"},
            Case{"sim --scenario " + kScenario + " --set robot.phantom_top_center_br_m=[2.5,0,0]" + out,
                 "not reachable"},
-           Case{"sim --scenario " + kScenario +
-                    " --set 'faults=[{type: force_nan, start_s: 1, duration_s: 1}]'" + out,
-                "not implemented yet"},
+           Case{"sim --scenario " + kScenario + " --fault meteor:1:1" + out, "unknown name 'meteor'"},
+           Case{"sim --scenario " + kScenario + " --fault force_spike:1:1" + out, "needs a magnitude > 0 N"},
+           Case{"sim --scenario " + kScenario + " --fault haptic_delay:1:1:5" + out, "at most"},
+           Case{"sim --scenario " + kScenario + " --fault force_nan:1" + out, "NAME:START:DURATION"},
            Case{"sim --scenario " + kScenario + " --duration -1" + out, "--duration"},
            Case{"sim --scenario " + kScenario + " --seed abc" + out, "--seed"},
        }) {
@@ -108,6 +110,32 @@ TEST(SimCli, BadInputIsNamedAndExitsNonZero) {
     EXPECT_NE(r.exit_code, 0) << c.args;
     EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.args << "\n" << r.output;
   }
+}
+
+TEST(SimCli, FaultOptionInjectsAndTheReportSaysWhatHappened) {
+  const test::TempDir d("sim-fault");
+  const fs::path out = d.path() / "run";
+  const auto r = test::run_palpa("sim --scenario " + kScenario +
+                                 " --fault force_nan:0.5:0.1 --fault force_spike:0.8:0.01:40 --duration 1"
+                                 " --log-every-tick --no-figures --out " +
+                                 out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const test::Csv t = test::read_csv(out / "telemetry.csv");
+  const int c_fault = t.column("fault"), c_inj = t.column("injected");
+  ASSERT_GE(c_fault, 0);
+  ASSERT_GE(c_inj, 0);
+  EXPECT_EQ(t.rows[499][static_cast<std::size_t>(c_fault)], "");
+  EXPECT_EQ(t.rows[500][static_cast<std::size_t>(c_inj)], "force_nan");
+  EXPECT_EQ(t.rows[500][static_cast<std::size_t>(c_fault)], "force_invalid");
+  EXPECT_EQ(t.rows[800][static_cast<std::size_t>(c_inj)], "force_spike");
+  EXPECT_EQ(t.rows[999][static_cast<std::size_t>(c_fault)], "force_invalid"); // the first cause stays
+  std::ifstream in(out / "report.md");
+  const std::string report((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(report.find("injected force_nan on [0.500, 0.600) s: force_invalid after 0 ticks"),
+            std::string::npos)
+      << report;
+  EXPECT_NE(report.find("injected force_spike 40 N on [0.800, 0.810) s: force_invalid after 0 ticks"),
+            std::string::npos);
 }
 
 TEST(SimCli, SecondRobotRunsTheSameScenario) {

@@ -4,3 +4,6 @@ palpa_add_test(palpa_runtime_tests SOURCES test_control_demo.cpp test_mode_machi
 # The closed-loop integration run (a 16 s shortened paper scenario).
 palpa_add_test(palpa_session_tests SOURCES test_session.cpp DEPS palpa::runtime nlohmann_json::nlohmann_json)
 target_include_directories(palpa_session_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/apps)
+# Each fault injected through the closed loop (one short session per fault).
+palpa_add_test(palpa_fault_tests SOURCES test_session_faults.cpp DEPS palpa::runtime)
+target_include_directories(palpa_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/apps)

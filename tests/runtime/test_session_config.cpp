@@ -99,6 +99,14 @@ TEST(SessionConfig, BadValuesNameTheFileTheKeyAndWhatIsExpected) {
            Case{"faults", "[{type: meteor, start_s: 1, duration_s: 1}]", "faults[0].type"},
            Case{"faults", "[{type: force_nan, start_s: 1}]", "faults[0]"},
            Case{"snapshots", "[1, -2]", "snapshots"},
+           Case{"faults", "[{type: robot_lag, start_s: 1, duration_s: 1, magnitude: 2}]", "at most"},
+           Case{"supervisor.max_indentation_m", "0", "supervisor.max_indentation_m"},
+           Case{"supervisor.max_consecutive_overruns", "0", "supervisor.max_consecutive_overruns"},
+           Case{"supervisor.robot_timeout_s", "-1", "supervisor.robot_timeout_s"},
+           Case{"supervisor.release_force_N", "30", "release_force_N"},
+           Case{"robot.command_timeout_s", "0", "robot.command_timeout_s"},
+           Case{"operator.resets_s", "[-1]", "operator.resets_s"},
+           Case{"elasto.min_valid_fraction", "2", "elasto.min_valid_fraction"},
        }) {
     const std::string msg = with(k.key, k.value);
     EXPECT_NE(msg.find(k.expect), std::string::npos) << k.key << "=" << k.value << " -> '" << msg << "'";

@@ -9,7 +9,8 @@
 
 namespace palpa::sim {
 
-template <class T> class DelayLine {
+template <class T>
+class DelayLine {
 public:
   explicit DelayLine(std::size_t capacity = 0) : items_(capacity) {}
 
