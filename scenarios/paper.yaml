@@ -133,4 +133,10 @@ operator:
     push_ramp_s: 0.5
     roi_start_depth_m: 0.033 # top-left corner: central line, 33 mm below the apex (the right edge crosses the 160 kPa inclusion at its centre, ~43 mm below the indenting apex)
 
+  resets_s: []              # operator reset presses (leave SafeStop to Idle, clear degraded states)
+
 snapshots: [4.0, 11.0, 18.0, 26.0, 50.0, 53.2, 53.8, 54.4, 55.0, 55.6, 120.0, 189.0]
+
+# Fault injection (README "Safety and fault injection"); also `palpa sim --fault NAME:START:DURATION[:MAG]`.
+# e.g. - {type: force_spike, start_s: 20.0, duration_s: 0.02, magnitude: 30.0}
+faults: []

@@ -28,7 +28,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr double kCeiling_N = 20.0;   // scenarios/paper.yaml supervisor.force_ceiling_N
+constexpr double kCeiling_N = 20.0;    // scenarios/paper.yaml supervisor.force_ceiling_N
 constexpr double kForceMargin_N = 0.5; // stated margin over the ceiling for the true force
 constexpr long kTicksPerS = 1000;
 
@@ -199,7 +199,8 @@ TEST(FaultInjection, ForceBiasDriftIsCaughtByTheIndentationLimit) {
   }
   ASSERT_NE(i_cross, std::string::npos);
   const double cross_s = static_cast<double>(i_cross) / kTicksPerS;
-  const auto i = expect_reaction(r, "force_bias_drift", 2.8, r.c_fault, "indentation_limit", cross_s, cross_s, 8.5);
+  const auto i =
+      expect_reaction(r, "force_bias_drift", 2.8, r.c_fault, "indentation_limit", cross_s, cross_s, 8.5);
   // Backs out to the contact depth, then holds.
   EXPECT_LT(r.num(i + 2000, r.c_indentation), 1e-3);
   expect_held(r, i + 2000, tick(8.5));
