@@ -36,6 +36,15 @@ std::filesystem::path default_scenario() {
   return std::filesystem::path(PALPA_SOURCE_DIR) / "scenarios" / "paper.yaml";
 }
 
+/// The built console: web/dist under the working folder, else in the source tree.
+std::filesystem::path default_web_root() {
+  std::filesystem::path here = "web/dist";
+  if (std::filesystem::exists(here / "index.html")) {
+    return here;
+  }
+  return std::filesystem::path(PALPA_SOURCE_DIR) / "web" / "dist";
+}
+
 std::filesystem::path default_out() {
   const std::time_t now = std::time(nullptr);
   std::tm tm{};
@@ -65,6 +74,10 @@ void add_sim(CLI::App& app, CommandList& commands) {
     bool no_figures = false;
     std::vector<std::string> sets;
     std::vector<std::string> faults;
+    bool ui = false;
+    std::string bind = "127.0.0.1";
+    unsigned short port = 8080;
+    std::string web_root;
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -81,6 +94,12 @@ void add_sim(CLI::App& app, CommandList& commands) {
   sub->add_option("--fault", opt->faults,
                   "Inject a fault, NAME:START:DURATION[:MAGNITUDE] (s, SI unit), added to the scenario's "
                   "faults list, e.g. force_spike:20:0.05:30 (repeatable)");
+  sub->add_flag("--ui", opt->ui,
+                "Serve the web console and let a person drive the session from the browser (real time, "
+                "no scripted operator)");
+  sub->add_option("--bind", opt->bind, "Console address (default 127.0.0.1, loopback only)");
+  sub->add_option("--port", opt->port, "Console port (default 8080; 0 = any free port)");
+  sub->add_option("--web-root", opt->web_root, "The built console (default web/dist)");
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -101,11 +120,29 @@ void add_sim(CLI::App& app, CommandList& commands) {
     so.figures = !opt->no_figures;
     so.stop = &g_stop;
     so.progress = &std::cout;
+    if (opt->ui) {
+      runtime::ConsoleOptions c;
+      c.bind = opt->bind;
+      c.port = opt->port;
+      c.web_root = opt->web_root.empty() ? default_web_root() : std::filesystem::path(opt->web_root);
+      if (!std::filesystem::exists(c.web_root / "index.html")) {
+        throw std::runtime_error("--ui: the console is not built (no " +
+                                 (c.web_root / "index.html").string() +
+                                 "): run scripts/setup.sh, or give --web-root");
+      }
+      so.console = c;
+      so.on_console_ready = [](const std::string& url) {
+        std::cout << "sim: console at " << url << " (Ctrl-C ends the session)\n" << std::flush;
+      };
+    }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
+    const double planned = opt->ui ? runtime::ConsoleOptions{}.default_duration_s : cfg.duration_s;
     std::cout << fmt::format("sim: {} -> {} ({} s simulated{})\n", scenario.string(), so.out_dir.string(),
-                             so.duration_s ? std::min(*so.duration_s, cfg.duration_s) : cfg.duration_s,
-                             so.realtime ? ", paced in real time" : ", lock-step");
+                             so.duration_s ? std::min(*so.duration_s, planned) : planned,
+                             opt->ui       ? ", paced in real time, driven from the console"
+                             : so.realtime ? ", paced in real time"
+                                           : ", lock-step");
     const runtime::SessionResult r = runtime::run_session(std::move(cfg), so);
     std::signal(SIGINT, SIG_DFL);
     std::signal(SIGTERM, SIG_DFL);

@@ -13,7 +13,10 @@
 #include <utility>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
+#include "palpa/console/bridge.hpp"
+#include "palpa/console/server.hpp"
 #include "palpa/control/gravity_compensation.hpp"
 #include "palpa/elasto/bmode.hpp"
 #include "palpa/elasto/metrics.hpp"
@@ -135,6 +138,79 @@ private:
   Matrix4 end_of_teleop_;
 };
 
+/// The console's virtual handler as the haptic device (`--ui`): its pose is
+/// the last one a dead-man-pressed handler message gave, its stamp the clock
+/// at the last message, so the supervisor's haptic watchdog sees a silent
+/// browser as it would a silent device.
+class ConsoleHandler final : public hw::HapticDevice {
+public:
+  void configure() override {}
+  void activate() override {}
+  void deactivate() override {}
+  void update(double clock_s, const console::HandlerInput& h, bool fresh) noexcept {
+    if (!fresh) {
+      return;
+    }
+    stamp_s_ = clock_s;
+    deadman_ = h.deadman;
+    if (h.deadman) {
+      const Vector3 t(h.translation_m[0], h.translation_m[1], h.translation_m[2]);
+      const Vector3 tu(h.rotation_rad[0], h.rotation_rad[1], h.rotation_rad[2]);
+      b_M_h_ = ScriptedOperator::b_M_h_rest() * geometry::make_pose(geometry::rotation_from_theta_u(tu), t);
+    }
+  }
+  [[nodiscard]] hw::Status read(double now_s, hw::HapticState& out) noexcept override {
+    out.t_s = stamp_s_;
+    out.b_M_h = b_M_h_;
+    out.button[0] = out.button[1] = false;
+    return now_s - stamp_s_ > 0.1 ? hw::Status::stale : hw::Status::ok;
+  }
+  [[nodiscard]] hw::Status write_force(double /*now_s*/, double fz_N) noexcept override {
+    fz_N_ = fz_N;
+    return hw::Status::ok;
+  }
+  [[nodiscard]] bool deadman() const noexcept { return deadman_; }
+
+private:
+  double stamp_s_ = -1e9;
+  bool deadman_ = false;
+  double fz_N_ = 0.0;
+  Matrix4 b_M_h_ = ScriptedOperator::b_M_h_rest();
+};
+
+/// Copies `text` into a fixed reply buffer (truncating), no allocation.
+void set_message(console::CommandResult& r, std::string_view text) noexcept {
+  const std::size_t n = std::min(text.size(), r.message.size() - 1);
+  std::copy_n(text.data(), n, r.message.data());
+  r.message[n] = '\0';
+}
+
+/// Quantiles of the last control-tick durations (fixed storage).
+struct TickTimes {
+  std::array<float, 1000> us{};
+  std::array<float, 1000> scratch{};
+  std::size_t n = 0, head = 0;
+  void add(float v) noexcept {
+    us[head] = v;
+    head = (head + 1) % us.size();
+    n = std::min(n + 1, us.size());
+  }
+  void stats(double& median, double& p99, double& max) noexcept {
+    if (n == 0) {
+      median = p99 = max = 0.0;
+      return;
+    }
+    std::copy_n(us.begin(), n, scratch.begin());
+    const auto end = scratch.begin() + static_cast<std::ptrdiff_t>(n);
+    std::nth_element(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(n / 2), end);
+    median = scratch[n / 2];
+    const auto k99 = std::min(n - 1, (n * 99) / 100);
+    std::nth_element(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(k99), end);
+    p99 = scratch[k99];
+    max = *std::max_element(scratch.begin(), end);
+  }
+};
+
 /// What the imaging side needs about one acquired frame.
 struct FrameInfo {
   double t_s = 0.0;
@@ -163,6 +239,11 @@ Phase phase_of(Mode mode, bool oscillating) {
 } // namespace
 
 SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
+  const bool ui = opt.console.has_value();
+  const bool realtime = opt.realtime || ui;
+  if (ui) {
+    cfg.duration_s = opt.console->default_duration_s; // cut by --duration below
+  }
   if (opt.seed) {
     cfg.seed = *opt.seed;
     cfg.world.rf.seed = *opt.seed;
@@ -265,6 +346,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   sensor.activate();
   haptic.activate();
   scanner.activate();
+  ConsoleHandler console_handler;
+  hw::HapticDevice& haptic_dev = ui ? static_cast<hw::HapticDevice&>(console_handler) : haptic;
 
   sim::ContactSolver solver(world.probe, world.fem);
   auto solve = [&](const Eigen::Isometry3d& ph_M_cp) {
@@ -356,7 +439,124 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     done();
   });
-  StageWorker elasto_stage([&] {
+  // ---- the console (--ui) ------------------------------------------------------
+  std::unique_ptr<console::Bridge> bridge;
+  std::unique_ptr<console::Server> server;
+  const std::size_t fan_n =
+      static_cast<std::size_t>(conv_b.width()) * static_cast<std::size_t>(conv_b.height());
+  std::vector<float> ui_b, ui_s;                          // scan-converted images (imaging thread)
+  std::vector<std::uint8_t> ui_strain_fan, ui_strain_map; // the newest published strain, encoded
+  constexpr float kStrainRange = 0.04f;                   // images encode strain in ±4 % (PROTOCOL.md)
+  bool ui_has_strain = false;
+  double ui_strain_t = 0.0;
+  std::uint64_t ui_strain_id = 0;
+  if (ui) {
+    bridge = std::make_unique<console::Bridge>(conv_b.width(), conv_b.height(), strain_tpl.lines,
+                                               strain_tpl.samples);
+    ui_b.resize(fan_n);
+    ui_s.resize(fan_n);
+    ui_strain_fan.assign(fan_n, 255);
+    ui_strain_map.assign(
+        static_cast<std::size_t>(strain_tpl.lines) * static_cast<std::size_t>(strain_tpl.samples), 255);
+    console::ServerOptions so;
+    so.bind = opt.console->bind;
+    so.port = opt.console->port;
+    so.web_root = opt.console->web_root;
+    so.urdf = cfg.robot.urdf;
+    so.controller = cfg.controller;
+    so.limits.lines = frame_tpl.lines;
+    so.limits.samples = frame_tpl.samples;
+    nlohmann::json hello;
+    std::vector<std::string> joints;
+    for (const auto& l : kin->limits()) {
+      joints.push_back(l.name);
+    }
+    const Vector3 c = cfg.robot.phantom_top_center_br_m;
+    hello["robot"] = {
+        {"name", kin->name()},
+        {"urdf", "/robot.urdf"},
+        {"joints", joints},
+        {"base_link", cfg.robot.base_link},
+        {"tip_link", cfg.robot.tip_link},
+        {"phantom_top_center_br_m", {c.x(), c.y(), c.z()}},
+        {"phantom_size_m", {world.phantom.size_m.x(), world.phantom.size_m.y(), world.phantom.size_m.z()}}};
+    const io::ProbeGeometry& g = frame_tpl.geometry;
+    hello["probe"] = {{"convex", g.convex},
+                      {"lines", frame_tpl.lines},
+                      {"samples", frame_tpl.samples},
+                      {"radius_m", g.transducer_radius_m},
+                      {"pitch_rad", g.scan_line_pitch},
+                      {"axial_resolution_m", g.axial_resolution_m}};
+    hello["fan"] = {{"width", conv_b.width()},
+                    {"height", conv_b.height()},
+                    {"x_min_m", conv_b.x_min_m()},
+                    {"z_min_m", conv_b.z_min_m()},
+                    {"pixel_m", conv_b.pixel_size_m()}};
+    hello["strain_grid"] = {{"lines", strain_tpl.lines},
+                            {"samples", strain_tpl.samples},
+                            {"offset", {strain_tpl.offset[0], strain_tpl.offset[1]}},
+                            {"spacing", {strain_tpl.spacing[0], strain_tpl.spacing[1]}}};
+    nlohmann::json limits, params;
+    const auto& pp = cfg.controller;
+    const std::array<double, console::kParamCount> values = {
+        pp.palpation.f0_N, pp.palpation.delta_f_N, pp.palpation.period_s, pp.palpation.lambda_f_per_s,
+        pp.teleoperation.lambda_te_per_s};
+    for (std::size_t i = 0; i < console::kParamCount; ++i) {
+      const char* name = console::to_string(static_cast<console::Param>(i));
+      limits[name] = {so.limits.params[i].lo, so.limits.params[i].hi};
+      params[name] = values[i];
+    }
+    limits["force_ceiling_N"] = cfg.supervisor.force_ceiling_N;
+    hello["limits"] = limits;
+    hello["params"] = params;
+    hello["handler_limits"] = {{"translation_m", so.limits.handler_translation_m},
+                               {"rotation_rad", so.limits.handler_rotation_rad}};
+    hello["telemetry_rate_hz"] = so.telemetry_rate_hz;
+    hello["strain_range"] = {-kStrainRange, kStrainRange};
+    so.hello_json = hello.dump();
+    server = std::make_unique<console::Server>(so, *bridge);
+    server->start();
+    if (opt.on_console_ready) {
+      opt.on_console_ready(server->url());
+    }
+  }
+  // Each frame: the B-mode; the strain when a new elastogram was published.
+  const auto publish_ui = [&](bool new_strain) {
+    (void)elasto::compute_bmode(bp, bmode, elasto_in);
+    (void)conv_b.apply(bmode.image, 0.0f, ui_b.data(), fan_n);
+    console::ImageSet& im = bridge->image_back();
+    for (std::size_t i = 0; i < fan_n; ++i) {
+      im.bmode_fan[i] = static_cast<std::uint8_t>(std::lround(255.0f * std::clamp(ui_b[i], 0.0f, 1.0f)));
+    }
+    im.bmode_frame_id = elasto_in.frame_id;
+    im.bmode_t_rf = elasto_in.timestamp_s - clock0;
+    if (new_strain) {
+      (void)conv_s.apply(stage_out, std::numeric_limits<float>::quiet_NaN(), ui_s.data(), fan_n);
+      for (std::size_t i = 0; i < fan_n; ++i) {
+        ui_strain_fan[i] = console::encode_strain(ui_s[i], -kStrainRange, kStrainRange);
+      }
+      const auto L = static_cast<std::size_t>(stage_out.lines),
+                 S = static_cast<std::size_t>(stage_out.samples);
+      for (std::size_t u = 0; u < L; ++u) {
+        for (std::size_t v = 0; v < S; ++v) { // protocol: row-major by sample, line fastest
+          ui_strain_map[v * L + u] =
+              console::encode_strain(stage_out.data[u * S + v], -kStrainRange, kStrainRange);
+        }
+      }
+      ui_has_strain = true;
+      ui_strain_t = stage_stamp - clock0;
+      ui_strain_id = stage_frame_id;
+    }
+    std::copy(ui_strain_fan.begin(), ui_strain_fan.end(), im.strain_fan.begin());
+    std::copy(ui_strain_map.begin(), ui_strain_map.end(), im.strain_map.begin());
+    im.has_strain = ui_has_strain;
+    im.strain_frame_id = ui_strain_id;
+    im.strain_t_rf = ui_strain_t;
+    im.strain_min = -kStrainRange;
+    im.strain_max = kStrainRange;
+    bridge->commit_images();
+  };
+  const auto elasto_body = [&] {
     const auto t_start = WallClock::now();
     const elasto::SequenceResult r = sequence.push(elasto_in);
     score.ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count();
@@ -457,6 +657,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       elasto::write_png(out / file, img);
       snapshots.push_back({std::string(snapshot_label), snapshot_t, file});
     }
+  };
+  StageWorker elasto_stage([&] {
+    elasto_body();
+    if (ui) {
+      publish_ui(stage_has_output);
+    }
   });
 
   // ---- metrics and telemetry --------------------------------------------------
@@ -486,7 +692,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   std::vector<control::StaticSample> cal_samples;
   auto world_step = [&](double clock_s) -> double {
     robot.advance(dt);
-    haptic.advance(dt);
+    if (!ui) {
+      haptic.advance(dt);
+    }
     // Physics on the true pose; the product sees what the robot's link delivers.
     const Matrix4& br_M_cp_true = robot.true_state().br_M_cp;
     const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * br_M_cp_true);
@@ -571,6 +779,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
                             : "";
   };
   double last_progress = -1e9; // a first line at t = 0
+  bool recording = true;
+  std::uint64_t handler_seq = 0;
+  TickTimes tick_times;
+  const long console_every = std::max(1L, std::lround(rate_hz / 30.0));
+  double frame_rate_hz = 0.0, rate_window_start = clock0;
+  int rate_window_frames = 0;
 
   for (; tick < timeline_ticks; ++tick) {
     const double t = static_cast<double>(tick) * dt;
@@ -579,7 +793,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       interrupted = true;
       break;
     }
-    if (opt.realtime) {
+    if (realtime) {
       // The timeline is paced; the start-up calibration before it is not.
       // A tick that starts a period or more late has missed those periods.
       const auto due =
@@ -718,25 +932,92 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     const double f_meas = fs == hw::Status::ok || fs == hw::Status::stale
                               ? control::compression_force_N(calib, b_R_s, wrench.w, s_M_cp)
                               : kNaN;
-    (void)haptic.read(clock, hs);
+    const auto tick_start = WallClock::now();
+    if (ui) {
+      console::HandlerInput h;
+      std::uint64_t seq = 0;
+      if (bridge->handler(h, seq)) {
+        console_handler.update(clock, h, seq != handler_seq);
+        handler_seq = seq;
+      }
+    }
+    (void)haptic_dev.read(clock, hs);
     const bool in_contact = f_meas > cfg.contact_threshold_N;
 
+    // Operator reset: clears the degraded states; leaves SafeStop (to Idle).
+    const auto operator_reset = [&]() -> bool {
+      if (!supervisor.reset(f_meas)) {
+        return false;
+      }
+      if (modes.mode() == Mode::safe_stop) {
+        (void)modes.request(t, ModeEvent::reset, in_contact);
+      } else if (ctrl.holding()) {
+        ctrl.engage_palpation(t, f_meas); // the oscillation resumes after the engage ramp
+      }
+      return true;
+    };
     ModeResult mr;
-    if (!palpation_requested && t >= cfg.timeline.palpation_start_s) {
-      palpation_requested = true;
-      mr = modes.request(t, ModeEvent::start_palpation, in_contact);
-    } else if (!supervisor.last().haptic_lost) {
-      // (While the haptic device is lost its buttons are not believed.)
-      mr = modes.buttons(t, hs.button[0], hs.button[1], in_contact);
-    }
-    for (; next_reset < resets.size() && t >= resets[next_reset]; ++next_reset) {
-      // Operator reset: clears the degraded states; leaves SafeStop (to Idle).
-      if (supervisor.reset(f_meas)) {
-        if (modes.mode() == Mode::safe_stop) {
-          (void)modes.request(t, ModeEvent::reset, in_contact);
-        } else if (ctrl.holding()) {
-          ctrl.engage_palpation(t, f_meas); // the oscillation resumes after the engage ramp
+    bool stop_requested = false;
+    if (ui) {
+      // At most one mode request per tick; other commands are applied as they come.
+      console::Command cmd;
+      while (!mr.accepted && mr.refusal == Refusal::none && bridge->next_command(cmd)) {
+        console::CommandResult res;
+        res.client_id = cmd.client_id;
+        res.id = cmd.message.id;
+        res.ok = true;
+        const auto& m = cmd.message;
+        using T = console::ClientMessage::Type;
+        using C = console::CommandName;
+        if (m.type == T::command) {
+          switch (m.command) {
+          case C::start_palpation: mr = modes.request(t, ModeEvent::start_palpation, in_contact); break;
+          case C::teleoperation: mr = modes.request(t, ModeEvent::button_teleoperation, in_contact); break;
+          case C::haptic_feedback: mr = modes.request(t, ModeEvent::button_haptic, in_contact); break;
+          case C::stop: stop_requested = true; break;
+          case C::reset:
+            if (!operator_reset()) {
+              res.ok = false;
+              set_message(res, "reset refused: the force is above the ceiling");
+            }
+            break;
+          }
+          if (mr.refusal != Refusal::none) {
+            res.ok = false;
+            set_message(res, to_string(mr.refusal));
+          }
+        } else if (m.type == T::set_params) {
+          if (modes.mode() != Mode::idle) {
+            res.ok = false;
+            set_message(res, "parameters can be changed only in idle (stop, reset, then set them)");
+          } else {
+            // Checked by the server against the same limits (ControllerParams::validate).
+            console::apply_params(m.params, cfg.controller);
+            ctrl = control::FusedController(cfg.controller);
+          }
+        } else if (m.type == T::roi) {
+          if (modes.mode() != Mode::haptic_feedback) {
+            res.ok = false;
+            set_message(res, "the ROI can be moved only in haptic feedback");
+          } else {
+            b_M_href = hs.b_M_h;
+            renderer.start(m.u, m.v);
+          }
+        } else if (m.type == T::recording) {
+          recording = m.on;
         }
+        bridge->reply(res);
+      }
+    } else {
+      if (!palpation_requested && t >= cfg.timeline.palpation_start_s) {
+        palpation_requested = true;
+        mr = modes.request(t, ModeEvent::start_palpation, in_contact);
+      } else if (!supervisor.last().haptic_lost) {
+        // (While the haptic device is lost its buttons are not believed.)
+        mr = modes.buttons(t, hs.button[0], hs.button[1], in_contact);
+      }
+      for (; next_reset < resets.size() && t >= resets[next_reset]; ++next_reset) {
+        (void)operator_reset();
       }
     }
     if (mr.accepted) {
@@ -780,6 +1061,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     si.missed_periods = static_cast<int>(std::min<long>(missed_periods, 1000000));
     missed_periods = 0;
     si.br_M_cp = rs.br_M_cp;
+    si.stop_requested = stop_requested;
     si.v_cmd = co.status == control::ControlStatus::ok ? co.v_p : Vector6::Zero();
     const SupervisorOutput& so = supervisor.step(si);
     if (so.safe_stop && modes.mode() != Mode::safe_stop) {
@@ -817,9 +1099,13 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       const haptics::HapticOutput& ho =
           renderer.tick(hin, have_elastogram && !so.fade_haptics ? &elastogram : nullptr);
       fz = ho.fz_N;
-      op.path_state(t, path_index, repetition);
+      if (!ui) {
+        op.path_state(t, path_index, repetition);
+      }
     }
-    (void)haptic.write_force(clock, fz);
+    (void)haptic_dev.write_force(clock, fz);
+    tick_times.add(
+        static_cast<float>(std::chrono::duration<double, std::micro>(WallClock::now() - tick_start).count()));
 
     // Metrics (every tick) and telemetry (every log_every ticks).
     const Mode mode = modes.mode();
@@ -856,8 +1142,52 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       row.overruns = so.total_overruns;
       row.indentation_m = so.indentation_m;
     }
-    if (tick % log_every == 0) {
+    if (tick % log_every == 0 && recording) {
       rows.push_back(row);
+    }
+    if (ui && tick % console_every == 0) {
+      console::TelemetrySnapshot c;
+      c.t_s = t;
+      c.mode = to_string(mode).data(); // the names are static strings
+      c.contact = in_contact;
+      c.f_des_N = co.desired.f_N;
+      c.f_meas_N = f_meas;
+      c.f_true_N = f_true;
+      c.haptic_fz_N = fz;
+      c.fault = row.fault;
+      c.degraded = row.degraded;
+      c.overruns = so.total_overruns;
+      c.frame_id = have_elastogram ? elastogram.frame_id : 0;
+      c.frame_rate_hz = frame_rate_hz;
+      c.rf_latency_s = have_elastogram ? clock - elastogram.timestamp_s : 0.0;
+      tick_times.stats(c.tick_us_median, c.tick_us_p99, c.tick_us_max);
+      c.roi_valid = haptic_on;
+      c.roi_u = renderer.last().roi_u;
+      c.roi_v = renderer.last().roi_v;
+      c.roi_w_lines = renderer.probe().roi_lines() * grid.spacing[0];
+      c.roi_h_samples = renderer.probe().roi_samples() * grid.spacing[1];
+      c.roi_strain = renderer.last().roi_strain;
+      c.roi_k = renderer.last().k_rendered_N_per_m;
+      c.n_joints = std::min(rs.n_joints, 8);
+      for (int i = 0; i < c.n_joints; ++i) {
+        c.q[static_cast<std::size_t>(i)] = rs.q(i);
+      }
+      for (int r = 0; r < 4; ++r) {
+        for (int k = 0; k < 4; ++k) {
+          c.br_M_cp[static_cast<std::size_t>(4 * r + k)] = rs.br_M_cp(r, k);
+        }
+      }
+      c.recording = recording;
+      c.deadman = console_handler.deadman();
+      const auto& pp = cfg.controller;
+      c.params = {pp.palpation.f0_N, pp.palpation.delta_f_N, pp.palpation.period_s,
+                  pp.palpation.lambda_f_per_s, pp.teleoperation.lambda_te_per_s};
+      bridge->publish(c);
+    }
+    if (ui && clock - rate_window_start >= 1.0) {
+      frame_rate_hz = static_cast<double>(rf_frames - rate_window_frames) / (clock - rate_window_start);
+      rate_window_start = clock;
+      rate_window_frames = rf_frames;
     }
     if (opt.progress != nullptr && t - last_progress >= 10.0) {
       last_progress = t;

@@ -38,6 +38,7 @@
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <ostream>
 #include <string>
@@ -46,6 +47,17 @@
 #include "palpa/runtime/session_config.hpp"
 
 namespace palpa::runtime {
+
+/// `palpa sim --ui`: the session serves the web console (web/PROTOCOL.md),
+/// paced in real time, and the scripted operator is off: the session waits in
+/// Idle and the person drives it from the browser (commands, the virtual
+/// handler in place of the simulated hand and haptic device).
+struct ConsoleOptions {
+  std::string bind = "127.0.0.1";
+  unsigned short port = 8080;        ///< 0: any free port
+  std::filesystem::path web_root;    ///< the built front-end (web/dist)
+  double default_duration_s = 600.0; ///< without --duration, the session ends after this
+};
 
 struct SessionOptions {
   std::filesystem::path out_dir;           ///< run folder (created)
@@ -56,6 +68,8 @@ struct SessionOptions {
   bool figures = true;                     ///< run gnuplot for the PNG figures
   const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
   std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set
+  std::optional<ConsoleOptions> console;   ///< serve the web console (implies realtime)
+  std::function<void(const std::string& url)> on_console_ready; ///< called once it listens
 };
 
 struct SessionResult {
@@ -66,7 +80,9 @@ struct SessionResult {
   long telemetry_rows = 0;
   int rf_frames = 0;
   bool interrupted = false;
-  std::vector<std::string> files; ///< written into out_dir
+  std::vector<std::string> files;           ///< written into out_dir
+  std::uint64_t console_images_sent = 0;    ///< image messages sent to viewers (all of them)
+  std::uint64_t console_telemetry_sent = 0; ///< telemetry messages sent to viewers
 };
 
 /// Runs a whole session and writes the run folder: telemetry.csv,

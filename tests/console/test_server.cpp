@@ -1,0 +1,271 @@
+// The console server on loopback with real HTTP and WebSocket clients
+// (Boost.Beast): static files and their refusals, hello, control handover,
+// validation replies, commands reaching the session side only from the
+// controller (stop from anyone), results routed back, telemetry and images
+// pushed to every viewer.
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <string>
+#include <thread>
+#include <utility>
+
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "palpa/console/server.hpp"
+
+using namespace palpa;
+namespace fs = std::filesystem;
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = net::ip::tcp;
+using nlohmann::json;
+
+namespace {
+
+struct Fixture {
+  fs::path root = fs::temp_directory_path() / ("palpa-console-" + std::to_string(::getpid()));
+  console::Bridge bridge{4, 3, 2, 5};
+  std::unique_ptr<console::Server> server;
+  Fixture() {
+    fs::create_directories(root / "assets");
+    std::ofstream(root / "index.html") << "<html>palpa</html>";
+    std::ofstream(root / "assets" / "app.js") << "console.log(1)";
+    std::ofstream(root / "robot.urdf") << "<robot name='r'/>";
+    console::ServerOptions o;
+    o.port = 0;
+    o.web_root = root;
+    o.urdf = root / "robot.urdf";
+    o.hello_json = R"({"probe":{"lines":128}})";
+    o.telemetry_rate_hz = 200.0;
+    server = std::make_unique<console::Server>(o, bridge);
+    server->start();
+  }
+  ~Fixture() {
+    server.reset();
+    fs::remove_all(root);
+  }
+};
+
+std::pair<int, std::string> get(unsigned short port, const std::string& target) {
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+  http::request<http::empty_body> req(http::verb::get, target, 11);
+  req.set(http::field::host, "127.0.0.1");
+  http::write(s, req);
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res);
+  return {static_cast<int>(res.result_int()), res.body()};
+}
+
+class Client {
+public:
+  explicit Client(unsigned short port) : ws_(ioc_) {
+    ws_.next_layer().connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+    ws_.handshake("127.0.0.1", "/ws");
+  }
+  void send(const std::string& text) {
+    ws_.text(true);
+    ws_.write(net::buffer(text));
+  }
+  /// Reads messages until one satisfies `pred` (text as JSON, binary as raw).
+  json until(const std::function<bool(const json&)>& pred, int max_messages = 2000) {
+    for (int i = 0; i < max_messages; ++i) {
+      beast::flat_buffer b;
+      ws_.read(b);
+      if (!ws_.got_text()) {
+        binaries.push_back(beast::buffers_to_string(b.data()));
+        continue;
+      }
+      const json j = json::parse(beast::buffers_to_string(b.data()));
+      if (pred(j)) {
+        return j;
+      }
+    }
+    ADD_FAILURE() << "no matching message";
+    return {};
+  }
+  json of_type(const std::string& type) {
+    return until([&](const json& j) { return j.value("type", "") == type; });
+  }
+  std::vector<std::string> binaries;
+
+private:
+  net::io_context ioc_;
+  websocket::stream<tcp::socket> ws_;
+};
+
+/// Waits (bounded) for the session side to receive a command.
+bool next_command(console::Bridge& b, console::Command& c) {
+  for (int i = 0; i < 400; ++i) {
+    if (b.next_command(c)) {
+      return true;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return false;
+}
+
+} // namespace
+
+TEST(ConsoleServer, ServesTheBuiltConsoleAndTheUrdfAndRefusesTheRest) {
+  Fixture f;
+  const auto port = f.server->port();
+  ASSERT_GT(port, 0);
+  EXPECT_EQ(f.server->url(), "http://127.0.0.1:" + std::to_string(port));
+  EXPECT_EQ(get(port, "/"), std::make_pair(200, std::string("<html>palpa</html>")));
+  EXPECT_EQ(get(port, "/assets/app.js?v=3").second, "console.log(1)");
+  EXPECT_EQ(get(port, "/robot.urdf").second, "<robot name='r'/>");
+  EXPECT_EQ(get(port, "/../../etc/passwd").first, 400);
+  const auto missing = get(port, "/nothing.js");
+  EXPECT_EQ(missing.first, 404);
+  EXPECT_NE(missing.second.find("scripts/setup.sh"), std::string::npos);
+}
+
+TEST(ConsoleServer, ABusyPortIsNamed) {
+  Fixture f;
+  console::ServerOptions o;
+  o.port = f.server->port();
+  o.hello_json = "{}";
+  try {
+    console::Server again(o, f.bridge);
+    FAIL() << "bound twice";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(std::to_string(o.port)), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--port"), std::string::npos);
+  }
+}
+
+TEST(ConsoleServer, OnlyTheControllerCommandsAndStopWorksFromAnyone) {
+  Fixture f;
+  Client a(f.server->port());
+  const json hello = a.of_type("hello");
+  EXPECT_EQ(hello["protocol"], 1);
+  EXPECT_EQ(hello["probe"]["lines"], 128);
+  EXPECT_TRUE(hello["controller_id"].is_null());
+  const int id_a = hello["client_id"];
+
+  // Malformed and unauthorised messages get an error and reach nobody.
+  a.send("{oops");
+  EXPECT_NE(a.of_type("error")["message"].get<std::string>().find("not JSON"), std::string::npos);
+  a.send(R"({"type":"command","id":1,"name":"start_palpation"})");
+  json e = a.of_type("error");
+  EXPECT_EQ(e["id"], 1);
+  EXPECT_NE(e["message"].get<std::string>().find("take_control"), std::string::npos);
+  a.send(R"({"type":"set_params","id":2,"params":{"period_s":99}})");
+  EXPECT_NE(a.of_type("error")["message"].get<std::string>().find("[0.5, 10]"), std::string::npos);
+  console::Command c;
+  EXPECT_FALSE(f.bridge.next_command(c));
+
+  a.send(R"({"type":"take_control","id":3})");
+  EXPECT_EQ(a.until([&](const json& j) { return j["type"] == "control" && j["controller_id"] == id_a; })["viewers"],
+            1);
+  Client b(f.server->port());
+  const int id_b = b.of_type("hello")["client_id"];
+  EXPECT_NE(id_a, id_b);
+  b.send(R"({"type":"command","id":5,"name":"teleoperation"})");
+  EXPECT_NE(b.of_type("error")["message"].get<std::string>().find("client " + std::to_string(id_a) + " does"),
+            std::string::npos);
+  b.send(R"({"type":"command","id":6,"name":"stop"})");
+  ASSERT_TRUE(next_command(f.bridge, c));
+  EXPECT_EQ(c.client_id, id_b);
+  EXPECT_EQ(c.message.command, console::CommandName::stop);
+
+  // The controller's command reaches the session, whose result is routed back.
+  a.send(R"({"type":"command","id":7,"name":"start_palpation"})");
+  ASSERT_TRUE(next_command(f.bridge, c));
+  EXPECT_EQ(c.client_id, id_a);
+  EXPECT_EQ(c.message.command, console::CommandName::start_palpation);
+  console::CommandResult r;
+  r.client_id = id_a;
+  r.id = 7;
+  r.ok = false;
+  std::snprintf(r.message.data(), r.message.size(), "%s", "the probe is not in contact with the tissue");
+  f.bridge.reply(r);
+  e = a.of_type("error");
+  EXPECT_EQ(e["id"], 7);
+  EXPECT_EQ(e["message"], "the probe is not in contact with the tissue");
+  r.ok = true;
+  r.id = 8;
+  f.bridge.reply(r);
+  EXPECT_EQ(a.of_type("ack")["id"], 8);
+
+  // A parameter set that ControllerParams::validate refuses is refused by the server.
+  a.send(R"({"type":"set_params","id":9,"params":{"f0_N":4}})");
+  ASSERT_TRUE(next_command(f.bridge, c));
+  EXPECT_DOUBLE_EQ(*c.message.params[0], 4.0);
+
+  // Handler input goes to the latest-value slot.
+  console::HandlerInput h;
+  std::uint64_t seq0 = 0, seq = 0;
+  ASSERT_TRUE(f.bridge.handler(h, seq0));
+  a.send(R"({"type":"handler","deadman":true,"translation_m":[0.01,0,0],"rotation_rad":[0,0,0]})");
+  for (int i = 0; i < 400 && seq == seq0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    (void)f.bridge.handler(h, seq);
+  }
+  EXPECT_EQ(seq, seq0 + 1);
+  EXPECT_DOUBLE_EQ(h.translation_m[0], 0.01);
+}
+
+TEST(ConsoleServer, TelemetryAndTheNewestImagesReachEveryViewer) {
+  Fixture f;
+  Client a(f.server->port());
+  Client b(f.server->port());
+  console::TelemetrySnapshot s;
+  s.t_s = 12.5;
+  s.mode = "teleoperation";
+  s.f_meas_N = 5.5;
+  s.n_joints = 2;
+  s.q = {0.1, 0.2};
+  f.bridge.publish(s);
+  for (Client* c : {&a, &b}) {
+    const json t = c->of_type("telemetry");
+    EXPECT_EQ(t["mode"], "teleoperation");
+    EXPECT_DOUBLE_EQ(t["t"].get<double>(), 12.5);
+    EXPECT_EQ(t["q"].size(), 2u);
+    EXPECT_TRUE(t["roi"].is_null());
+  }
+  console::ImageSet& im = f.bridge.image_back();
+  for (auto& v : im.bmode_fan) {
+    v = 200;
+  }
+  im.bmode_frame_id = 41;
+  im.has_strain = true;
+  im.strain_frame_id = 40;
+  im.strain_min = -0.04f;
+  im.strain_max = 0.04f;
+  f.bridge.commit_images();
+  // A marker after the images (the server polls at 200 Hz: they are sent by then).
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  s.t_s = 12.6;
+  f.bridge.publish(s);
+  for (Client* c : {&a, &b}) {
+    (void)c->until([](const json& j) { return j["type"] == "telemetry" && j["t"] == 12.6; });
+    ASSERT_EQ(c->binaries.size(), 3u);
+    const auto bm = console::decode_image(c->binaries[0]);
+    const json h = json::parse(bm.header_json);
+    EXPECT_EQ(h["kind"], "bmode_fan");
+    EXPECT_EQ(h["frame_id"], 41);
+    EXPECT_EQ(h["width"], 4);
+    ASSERT_EQ(bm.pixels.size(), 12u);
+    EXPECT_EQ(bm.pixels[5], 200);
+    const json hm = json::parse(console::decode_image(c->binaries[2]).header_json);
+    EXPECT_EQ(hm["kind"], "strain_map");
+    EXPECT_EQ(hm["width"], 2);
+    EXPECT_EQ(hm["height"], 5);
+    EXPECT_FLOAT_EQ(hm["strain_min"].get<float>(), -0.04f);
+  }
+  EXPECT_GE(f.server->images_sent(), 6u);
+  EXPECT_EQ(f.server->viewers(), 2);
+}
