@@ -32,13 +32,15 @@ TEST(ConsoleProtocol, ParsesEveryMessageType) {
   EXPECT_EQ(m.type, ClientMessage::Type::command);
   EXPECT_EQ(m.command, CommandName::haptic_feedback);
   EXPECT_EQ(*m.id, 7);
-  m = parse_client_message(R"({"type":"set_params","id":8,"params":{"f0_N":4.5,"lambda_te_per_s":6}})", kLimits);
+  m = parse_client_message(R"({"type":"set_params","id":8,"params":{"f0_N":4.5,"lambda_te_per_s":6}})",
+                           kLimits);
   EXPECT_EQ(m.type, ClientMessage::Type::set_params);
   EXPECT_DOUBLE_EQ(*m.params[static_cast<std::size_t>(Param::f0_N)], 4.5);
   EXPECT_DOUBLE_EQ(*m.params[static_cast<std::size_t>(Param::lambda_te_per_s)], 6.0);
   EXPECT_FALSE(m.params[static_cast<std::size_t>(Param::period_s)].has_value());
   m = parse_client_message(
-      R"({"type":"handler","deadman":true,"translation_m":[0.01,-0.02,0],"rotation_rad":[0,0,0.3]})", kLimits);
+      R"({"type":"handler","deadman":true,"translation_m":[0.01,-0.02,0],"rotation_rad":[0,0,0.3]})",
+      kLimits);
   EXPECT_EQ(m.type, ClientMessage::Type::handler);
   EXPECT_TRUE(m.handler.deadman);
   EXPECT_DOUBLE_EQ(m.handler.translation_m[1], -0.02);

@@ -168,8 +168,9 @@ TEST(ConsoleServer, OnlyTheControllerCommandsAndStopWorksFromAnyone) {
   EXPECT_FALSE(f.bridge.next_command(c));
 
   a.send(R"({"type":"take_control","id":3})");
-  EXPECT_EQ(a.until([&](const json& j) { return j["type"] == "control" && j["controller_id"] == id_a; })["viewers"],
-            1);
+  EXPECT_EQ(
+      a.until([&](const json& j) { return j["type"] == "control" && j["controller_id"] == id_a; })["viewers"],
+      1);
   Client b(f.server->port());
   const int id_b = b.of_type("hello")["client_id"];
   EXPECT_NE(id_a, id_b);

@@ -114,7 +114,8 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
                         std::nullopt);
   }
   if (!j.is_object()) {
-    throw ProtocolError("expected a JSON object with a 'type', got " + std::string(j.type_name()), std::nullopt);
+    throw ProtocolError("expected a JSON object with a 'type', got " + std::string(j.type_name()),
+                        std::nullopt);
   }
   std::optional<long> id;
   if (const auto it = j.find("id"); it != j.end()) {
@@ -137,7 +138,8 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
     }
   };
   if (type == "take_control" || type == "release_control") {
-    m.type = type == "take_control" ? ClientMessage::Type::take_control : ClientMessage::Type::release_control;
+    m.type =
+        type == "take_control" ? ClientMessage::Type::take_control : ClientMessage::Type::release_control;
     f.only({});
   } else if (type == "command") {
     need_id();
@@ -146,8 +148,8 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
     const json& n = f.need("name");
     const std::string name = n.is_string() ? n.get<std::string>() : n.dump();
     bool known = false;
-    for (const auto c : {CommandName::start_palpation, CommandName::teleoperation, CommandName::haptic_feedback,
-                         CommandName::stop, CommandName::reset}) {
+    for (const auto c : {CommandName::start_palpation, CommandName::teleoperation,
+                         CommandName::haptic_feedback, CommandName::stop, CommandName::reset}) {
       if (n.is_string() && name == to_string(c)) {
         m.command = c;
         known = true;
@@ -176,7 +178,8 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
         }
       }
       if (!known) {
-        f.fail("params." + k, "is not a parameter (f0_N, delta_f_N, period_s, lambda_f_per_s, lambda_te_per_s)");
+        f.fail("params." + k,
+               "is not a parameter (f0_N, delta_f_N, period_s, lambda_f_per_s, lambda_te_per_s)");
       }
     }
   } else if (type == "handler") {
@@ -188,7 +191,8 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
     const auto& r = m.handler.rotation_rad;
     const double norm = std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
     if (norm > limits.handler_rotation_rad) {
-      f.fail("rotation_rad", fmt::format("has norm {}: expected at most {} rad", norm, limits.handler_rotation_rad));
+      f.fail("rotation_rad",
+             fmt::format("has norm {}: expected at most {} rad", norm, limits.handler_rotation_rad));
     }
   } else if (type == "roi") {
     need_id();
@@ -202,10 +206,11 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
     m.type = ClientMessage::Type::recording;
     m.on = f.boolean("on");
   } else {
-    throw ProtocolError(fmt::format("unknown message type '{}': expected take_control, release_control, command, "
-                                    "set_params, handler, roi or recording",
-                                    type),
-                        id);
+    throw ProtocolError(
+        fmt::format("unknown message type '{}': expected take_control, release_control, command, "
+                    "set_params, handler, roi or recording",
+                    type),
+        id);
   }
   return m;
 }
@@ -246,11 +251,13 @@ DecodedImage decode_image(std::string_view message) {
   }
   std::uint32_t n = 0;
   for (int i = 0; i < 4; ++i) {
-    n |= static_cast<std::uint32_t>(static_cast<unsigned char>(message[static_cast<std::size_t>(i)])) << (8 * i);
+    n |= static_cast<std::uint32_t>(static_cast<unsigned char>(message[static_cast<std::size_t>(i)]))
+         << (8 * i);
   }
   if (n > message.size() - 4) {
-    throw ProtocolError(fmt::format("image header length {} exceeds the message ({} bytes)", n, message.size()),
-                        std::nullopt);
+    throw ProtocolError(
+        fmt::format("image header length {} exceeds the message ({} bytes)", n, message.size()),
+        std::nullopt);
   }
   DecodedImage d;
   d.header_json = std::string(message.substr(4, n));

@@ -57,7 +57,15 @@ struct HandlerInput {
 };
 
 struct ClientMessage {
-  enum class Type : std::uint8_t { take_control, release_control, command, set_params, handler, roi, recording };
+  enum class Type : std::uint8_t {
+    take_control,
+    release_control,
+    command,
+    set_params,
+    handler,
+    roi,
+    recording
+  };
   Type type = Type::take_control;
   std::optional<long> id;
   CommandName command = CommandName::stop;

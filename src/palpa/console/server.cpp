@@ -93,8 +93,11 @@ std::string encode_telemetry(const TelemetrySnapshot& s, std::optional<int> cont
          {"deadman", s.deadman}};
   j["controller_id"] = controller ? json(*controller) : json(nullptr);
   if (s.roi_valid) {
-    j["roi"] = {{"u", s.roi_u},           {"v", s.roi_v},          {"w_lines", s.roi_w_lines},
-                {"h_samples", s.roi_h_samples}, {"strain", std::isfinite(s.roi_strain) ? json(s.roi_strain) : json(nullptr)},
+    j["roi"] = {{"u", s.roi_u},
+                {"v", s.roi_v},
+                {"w_lines", s.roi_w_lines},
+                {"h_samples", s.roi_h_samples},
+                {"strain", std::isfinite(s.roi_strain) ? json(s.roi_strain) : json(nullptr)},
                 {"k", s.roi_k}};
   } else {
     j["roi"] = nullptr;
@@ -124,8 +127,7 @@ class WsSession;
 } // namespace
 
 struct Server::Impl {
-  Impl(ServerOptions o, Bridge& b)
-      : opt(std::move(o)), bridge(b), acceptor(ioc), timer(ioc) {}
+  Impl(ServerOptions o, Bridge& b) : opt(std::move(o)), bridge(b), acceptor(ioc), timer(ioc) {}
 
   void handle(WsSession& s, const std::string& text);
   void add(const std::shared_ptr<WsSession>& s);
@@ -208,7 +210,8 @@ private:
       if (self->ws_.got_text()) {
         self->srv_.handle(*self, beast::buffers_to_string(self->buffer_.data()));
       } else {
-        self->send_reply(encode_error(std::nullopt, "binary messages are not accepted: send JSON text messages"));
+        self->send_reply(
+            encode_error(std::nullopt, "binary messages are not accepted: send JSON text messages"));
       }
       self->buffer_.consume(self->buffer_.size());
       self->do_read();
@@ -392,8 +395,9 @@ void Server::Impl::handle(WsSession& s, const std::string& text) {
   const bool is_stop = m.type == T::command && m.command == CommandName::stop;
   if (!is_stop && controller != s.id()) {
     s.send_reply(encode_error(
-        m.id, fmt::format("client {} does not hold control ({}): send take_control first", s.id(),
-                          controller ? fmt::format("client {} does", *controller) : std::string("nobody does"))));
+        m.id,
+        fmt::format("client {} does not hold control ({}): send take_control first", s.id(),
+                    controller ? fmt::format("client {} does", *controller) : std::string("nobody does"))));
     return;
   }
   if (m.type == T::release_control) {
@@ -428,8 +432,8 @@ void Server::Impl::poll() {
   std::uint64_t seq = 0;
   if (bridge.telemetry(t, seq) && seq != tel_seq) {
     tel_seq = seq;
-    const auto msg =
-        std::make_shared<const std::string>(encode_telemetry(t, controller, static_cast<int>(sessions.size())));
+    const auto msg = std::make_shared<const std::string>(
+        encode_telemetry(t, controller, static_cast<int>(sessions.size())));
     for (auto& [id, w] : sessions) {
       if (auto s = w.lock()) {
         s->set_telemetry(msg);
@@ -439,9 +443,10 @@ void Server::Impl::poll() {
   if (bridge.images(img, img_seq)) {
     img_seq = img.seq;
     std::array<std::shared_ptr<const std::string>, 3> m;
-    m[0] = std::make_shared<const std::string>(encode_image(
-        image_header("bmode_fan", img.bmode_frame_id, img.bmode_t_rf, img.fan_width, img.fan_height, std::nullopt),
-        img.bmode_fan.data(), img.bmode_fan.size()));
+    m[0] = std::make_shared<const std::string>(
+        encode_image(image_header("bmode_fan", img.bmode_frame_id, img.bmode_t_rf, img.fan_width,
+                                  img.fan_height, std::nullopt),
+                     img.bmode_fan.data(), img.bmode_fan.size()));
     if (img.has_strain) {
       const std::pair<float, float> r{img.strain_min, img.strain_max};
       m[1] = std::make_shared<const std::string>(encode_image(
@@ -497,10 +502,12 @@ void Server::Impl::accept() {
   });
 }
 
-Server::Server(ServerOptions options, Bridge& bridge) : impl_(std::make_unique<Impl>(std::move(options), bridge)) {
+Server::Server(ServerOptions options, Bridge& bridge)
+    : impl_(std::make_unique<Impl>(std::move(options), bridge)) {
   auto& o = impl_->opt;
   if (!(o.telemetry_rate_hz > 0.0 && o.telemetry_rate_hz <= 1000.0)) {
-    throw std::invalid_argument(fmt::format("console telemetry rate {} Hz: expected (0, 1000]", o.telemetry_rate_hz));
+    throw std::invalid_argument(
+        fmt::format("console telemetry rate {} Hz: expected (0, 1000]", o.telemetry_rate_hz));
   }
   error_code ec;
   const auto address = net::ip::make_address(o.bind, ec);
@@ -518,8 +525,8 @@ Server::Server(ServerOptions options, Bridge& bridge) : impl_(std::make_unique<I
     a.listen(net::socket_base::max_listen_connections, ec);
   }
   if (ec) {
-    throw std::runtime_error(
-        fmt::format("console: cannot listen on {}:{}: {} (choose another --port)", o.bind, o.port, ec.message()));
+    throw std::runtime_error(fmt::format("console: cannot listen on {}:{}: {} (choose another --port)",
+                                         o.bind, o.port, ec.message()));
   }
 }
 

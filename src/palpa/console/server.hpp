@@ -26,10 +26,10 @@ namespace palpa::console {
 
 struct ServerOptions {
   std::string bind = "127.0.0.1";
-  unsigned short port = 8080; ///< 0: any free port (see Server::port())
-  std::filesystem::path web_root;  ///< the built front-end (index.html)
-  std::filesystem::path urdf;      ///< served at /robot.urdf
-  std::string hello_json;          ///< the `hello` message without client_id / controller_id
+  unsigned short port = 8080;     ///< 0: any free port (see Server::port())
+  std::filesystem::path web_root; ///< the built front-end (index.html)
+  std::filesystem::path urdf;     ///< served at /robot.urdf
+  std::string hello_json;         ///< the `hello` message without client_id / controller_id
   ProtocolLimits limits{};
   control::ControllerParams controller{}; ///< set_params are checked against these with the new values
   double telemetry_rate_hz = 30.0;

@@ -425,13 +425,27 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
 
   double rf_ms_sum = 0.0;
   bool rf_produced = false;
-  int elasto_rejected = 0;          // outputs below min_valid_fraction, not published
-  double min_published_valid = 1.0; // smallest valid fraction that was published
+  std::shared_ptr<const sim::ContactSolution> rf_solution = solution; // the RF stage's (the world's) section
+  long rf_skipped = 0, elasto_skipped = 0; // realtime: boundaries where a stage was still busy
+  int elasto_rejected = 0;                 // outputs below min_valid_fraction, not published
+  double min_published_valid = 1.0;        // smallest valid fraction that was published
   StageWorker rf_stage([&] {
     const auto t_start = WallClock::now();
     const auto done = [&] {
       rf_ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count();
     };
+    // The world first: the section under the probe may have moved, re-solve it.
+    try {
+      if (sim::section_changed(world.fem, rf_solution->section,
+                               sim::section_for(world.phantom, rf_job.ph_M_cp))) {
+        rf_solution = solve(rf_job.ph_M_cp);
+        ++solves;
+      }
+    } catch (const std::invalid_argument&) {
+      // Apex outside the block: keep the last solution (the supervisor's
+      // workspace box stops the probe before it gets there).
+    }
+    rf_job.solution = rf_solution;
     scanner.inject(rf_job.fault);
     rf_produced = scanner.acquire(rf_job.t_s, *rf_job.solution, rf_job.ph_M_cp);
     if (!rf_produced && !rf_job.fault.dropout) {
@@ -756,7 +770,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   long tick = 0;
   SessionTelemetry row;
   double f_true = 0.0;
-  long stalled_ticks = 0;  // control ticks not run in the current stall
+  long stalled_ticks = 0;
+  long late_periods =
+      0; // realtime: whole periods this tick started late  // control ticks not run in the current stall
   long missed_periods = 0; // to report at the next control tick
   long watchdog_ticks = 0; // ticks the robot's command watchdog held the arm
   std::size_t next_reset = 0;
@@ -799,11 +815,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       const auto due =
           wall_timeline0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(t));
       const auto now = WallClock::now();
+      long late = 0;
       if (now < due) {
         std::this_thread::sleep_until(due);
       } else {
-        missed_periods += static_cast<long>(std::chrono::duration<double>(now - due).count() / dt);
+        late = static_cast<long>(std::chrono::duration<double>(now - due).count() / dt);
       }
+      missed_periods += std::max(0L, late - late_periods); // the periods this tick newly missed
+      late_periods = late;
     }
 
     // Injected faults act inside the simulated devices (faults.hpp).
@@ -838,13 +857,19 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     watchdog_ticks += robot.command_timed_out() ? 1 : 0;
 
     // Imaging pipeline at the frame boundary (see session.hpp).
+    // Lock-step waits for each stage; in real time a stage still busy is not
+    // waited for (the control loop never waits for imaging): its next job is
+    // skipped and the frame dropped.
     if (clock + 1e-9 >= next_frame_clock) {
-      if (rf_pending) {
+      const bool rf_ready = !rf_pending || !realtime || !rf_stage.busy();
+      const bool elasto_ready = !elasto_pending || !realtime || !elasto_stage.busy();
+      if (rf_pending && rf_ready) {
         rf_stage.wait();
         rf_pending = false;
         rf_frames += rf_produced ? 1 : 0;
+        solution = rf_solution; // the world's contact now follows the re-solved section
       }
-      if (elasto_pending) {
+      if (elasto_pending && elasto_ready) {
         elasto_stage.wait();
         elasto_pending = false;
         if (stage_has_output) {
@@ -857,7 +882,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
           have_elastogram = true;
         }
       }
-      if (scanner.latest(clock, last_frame_id, elasto_in) == hw::Status::ok) {
+      if (!elasto_ready) {
+        ++elasto_skipped;
+      } else if (!rf_pending && scanner.latest(clock, last_frame_id, elasto_in) == hw::Status::ok) {
         last_frame_id = elasto_in.frame_id;
         elasto_job = rf_job;
         elasto_push_index = score.frames;
@@ -875,25 +902,18 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         elasto_stage.submit();
         elasto_pending = true;
       }
-      // The section under the probe may have moved: re-solve before the next frame.
-      const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * robot.true_state().br_M_cp);
-      try {
-        if (sim::section_changed(world.fem, solution->section, sim::section_for(world.phantom, ph_M_cp))) {
-          solution = solve(ph_M_cp);
-          ++solves;
-        }
-      } catch (const std::invalid_argument&) {
-        // Apex outside the block: keep the last solution (the supervisor's
-        // workspace box stops the probe before it gets there).
+      if (rf_pending) {
+        ++rf_skipped;
+      } else {
+        const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * robot.true_state().br_M_cp);
+        rf_job.t_s = next_frame_clock;
+        rf_job.ph_M_cp = ph_M_cp;
+        rf_job.indentation_m = sim::indentation_m(ph_M_cp);
+        rf_job.fault.dropout = faults.active(FaultType::rf_dropout, next_frame_clock - clock0) != nullptr;
+        rf_job.fault.corrupt = faults.active(FaultType::rf_corrupt, next_frame_clock - clock0) != nullptr;
+        rf_stage.submit();
+        rf_pending = true;
       }
-      rf_job.t_s = next_frame_clock;
-      rf_job.ph_M_cp = ph_M_cp;
-      rf_job.indentation_m = sim::indentation_m(ph_M_cp);
-      rf_job.solution = solution;
-      rf_job.fault.dropout = faults.active(FaultType::rf_dropout, next_frame_clock - clock0) != nullptr;
-      rf_job.fault.corrupt = faults.active(FaultType::rf_corrupt, next_frame_clock - clock0) != nullptr;
-      rf_stage.submit();
-      rf_pending = true;
       next_frame_clock += frame_period;
     }
 
@@ -1241,7 +1261,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.robot = kin->name();
   d.simulated_s = simulated_s;
   d.wall_s = wall_s;
-  d.realtime_paced = opt.realtime;
+  d.realtime_paced = realtime;
   d.stiffness_mode = cfg.online_stiffness ? "online_rls" : "configured";
   d.stiffness_configured_N_per_m = cfg.controller.palpation.contact_stiffness_N_per_m;
   d.stiffness_final_N_per_m = cfg.online_stiffness ? k_est.stiffness() : d.stiffness_configured_N_per_m;
@@ -1318,6 +1338,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.notes.push_back(
       fmt::format("control periods missed: {}; robot command watchdog holding the arm: {} ticks",
                   supervisor.last().total_overruns, watchdog_ticks));
+  if (realtime) {
+    d.notes.push_back(
+        fmt::format("real time: frame boundaries with RF synthesis still busy (frame dropped): {}; "
+                    "with elastography still busy: {}",
+                    rf_skipped, elasto_skipped));
+  }
   for (std::size_t i = 0; i < reactions.size(); ++i) {
     const FaultSpec& f = faults.entries()[i];
     const FaultReaction& r = reactions[i];
