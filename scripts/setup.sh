@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Idempotent, non-interactive set-up: installs the Debian packages listed in
-# scripts/debian-packages.txt that are missing, then configures and builds
-# palpa in ./build (Release, Ninja). Safe to run again: it installs nothing
+# scripts/debian-packages.txt that are missing, the web console's npm
+# packages (web/package-lock.json) and builds it (web/dist), then configures
+# and builds palpa in ./build (Release, Ninja). Safe to run again: it installs nothing
 # that is present and rebuilds only what changed.
 #
 # Environment:
@@ -29,6 +30,20 @@ if ((${#missing[@]})); then
   export DEBIAN_FRONTEND=noninteractive
   "${sudo[@]}" apt-get update -q
   "${sudo[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+# The web console (web/): npm packages from the committed lock file (again
+# only when it changed), then its build into web/dist, which `palpa sim --ui`
+# serves.
+if [[ -f web/package-lock.json ]]; then
+  command -v npm >/dev/null || { echo "setup: npm (Node.js >= 20.19) is needed to build the web console" >&2; exit 1; }
+  stamp=web/node_modules/.palpa-package-lock.json
+  if ! cmp -s web/package-lock.json "$stamp"; then
+    echo "setup: installing the web console's npm packages (npm ci)"
+    (cd web && npm ci --no-audit --no-fund --loglevel=error)
+    cp web/package-lock.json "$stamp"
+  fi
+  (cd web && npm run --silent build >/dev/null)
 fi
 
 build_dir="${PALPA_BUILD_DIR:-build}"

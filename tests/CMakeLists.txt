@@ -9,3 +9,23 @@ add_subdirectory(runtime)
 add_subdirectory(apps)
 add_subdirectory(sim)
 add_subdirectory(console)
+
+# The web console: Vitest unit tests and the end-to-end test in Debian's
+# chromium against `palpa sim --ui` (web/e2e/console.e2e.mjs). scripts/setup.sh
+# installs the npm packages and builds web/dist first.
+option(PALPA_WEB_TESTS "Register the web console's tests (needs npm and web/node_modules)" ON)
+find_program(PALPA_NPM npm)
+if(PALPA_WEB_TESTS AND PALPA_NPM AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules)
+  add_test(NAME web.unit COMMAND ${PALPA_NPM} test --silent WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
+  # Alone (RUN_SERIAL): it runs in real time and a browser on a machine busy
+  # with other tests misses its 50 Hz handler stream. The overrun limit is
+  # raised because the test checks the console, not the machine's real-time
+  # capability (SafeStop on overruns has its own tests).
+  add_test(NAME web.e2e
+    COMMAND ${PALPA_NPM} run --silent e2e -- --palpa $<TARGET_FILE:palpa> --shots ${PROJECT_BINARY_DIR}/e2e-shots
+      -- --set supervisor.max_consecutive_overruns=1000000
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
+  set_tests_properties(web.e2e PROPERTIES RUN_SERIAL TRUE TIMEOUT 400)
+elseif(PALPA_WEB_TESTS)
+  message(STATUS "web console tests not registered: npm or web/node_modules missing (run scripts/setup.sh)")
+endif()

@@ -46,6 +46,7 @@ struct Fixture {
     o.urdf = root / "robot.urdf";
     o.hello_json = R"({"probe":{"lines":128}})";
     o.telemetry_rate_hz = 200.0;
+    o.image_rate_hz = 200.0;
     server = std::make_unique<console::Server>(o, bridge);
     server->start();
   }
@@ -209,13 +210,16 @@ TEST(ConsoleServer, OnlyTheControllerCommandsAndStopWorksFromAnyone) {
   // Handler input goes to the latest-value slot.
   console::HandlerInput h;
   std::uint64_t seq0 = 0, seq = 0;
-  ASSERT_TRUE(f.bridge.handler(h, seq0));
+  std::chrono::steady_clock::time_point at0{}, at{};
+  ASSERT_TRUE(f.bridge.handler(h, seq0, at0));
+  const auto sent = std::chrono::steady_clock::now();
   a.send(R"({"type":"handler","deadman":true,"translation_m":[0.01,0,0],"rotation_rad":[0,0,0]})");
   for (int i = 0; i < 400 && seq == seq0; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    (void)f.bridge.handler(h, seq);
+    (void)f.bridge.handler(h, seq, at);
   }
   EXPECT_EQ(seq, seq0 + 1);
+  EXPECT_GE(at, sent); // stamped on arrival
   EXPECT_DOUBLE_EQ(h.translation_m[0], 0.01);
 }
 

@@ -45,16 +45,24 @@ bool Bridge::next_command(Command& out) noexcept {
 void Bridge::set_handler(const HandlerInput& h) {
   const std::lock_guard lock(m_handler_);
   handler_ = h;
+  const auto now = std::chrono::steady_clock::now();
+  if (handler_seq_ > 0) {
+    handler_max_gap_s_ =
+        std::max(handler_max_gap_s_, std::chrono::duration<double>(now - handler_received_).count());
+  }
   ++handler_seq_;
+  handler_received_ = now;
 }
 
-bool Bridge::handler(HandlerInput& out, std::uint64_t& seq) noexcept {
+bool Bridge::handler(HandlerInput& out, std::uint64_t& seq,
+                     std::chrono::steady_clock::time_point& received) noexcept {
   const std::unique_lock lock(m_handler_, std::try_to_lock);
   if (!lock.owns_lock()) {
     return false;
   }
   out = handler_;
   seq = handler_seq_;
+  received = handler_received_;
   return true;
 }
 
@@ -64,6 +72,12 @@ void Bridge::publish(const TelemetrySnapshot& s) noexcept {
     tel_ = s;
     ++tel_seq_;
   }
+}
+
+void Bridge::handler_stats(std::uint64_t& count, double& max_gap_s) {
+  const std::lock_guard lock(m_handler_);
+  count = handler_seq_;
+  max_gap_s = handler_max_gap_s_;
 }
 
 bool Bridge::telemetry(TelemetrySnapshot& out, std::uint64_t& seq) {

@@ -13,6 +13,7 @@
 /// and allocation-free.
 
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <mutex>
 #include <optional>
@@ -80,6 +81,8 @@ public:
   /// Queues a command; false when the ring is full.
   bool post(const Command& c);
   void set_handler(const HandlerInput& h);
+  /// Handler messages so far and the longest gap between two, s.
+  void handler_stats(std::uint64_t& count, double& max_gap_s);
   bool telemetry(TelemetrySnapshot& out, std::uint64_t& seq);
   /// Copies the images if newer than `last_seq`.
   bool images(ImageSet& out, std::uint64_t last_seq);
@@ -87,8 +90,10 @@ public:
 
   // ---- session side (noexcept, never blocks) -------------------------------
   bool next_command(Command& out) noexcept;
-  /// The latest handler input and its sequence number (increases per message).
-  bool handler(HandlerInput& out, std::uint64_t& seq) noexcept;
+  /// The latest handler input, its sequence number (increases per message)
+  /// and when it arrived (steady clock).
+  bool handler(HandlerInput& out, std::uint64_t& seq,
+               std::chrono::steady_clock::time_point& received) noexcept;
   void publish(const TelemetrySnapshot& s) noexcept;
   /// Command results go to a fixed ring too (the oldest is overwritten).
   void reply(const CommandResult& r) noexcept;
@@ -103,6 +108,8 @@ private:
   std::size_t cmd_head_ = 0, cmd_count_ = 0;
   HandlerInput handler_{};
   std::uint64_t handler_seq_ = 0;
+  std::chrono::steady_clock::time_point handler_received_{};
+  double handler_max_gap_s_ = 0.0;
   TelemetrySnapshot tel_{};
   std::uint64_t tel_seq_ = 0;
   ImageSet front_, back_;

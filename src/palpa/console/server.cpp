@@ -1,6 +1,7 @@
 #include "palpa/console/server.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <deque>
 #include <fstream>
@@ -8,6 +9,8 @@
 #include <optional>
 #include <sstream>
 #include <thread>
+
+#include <pthread.h>
 #include <utility> // before Boost 1.74's asio, whose awaitable.hpp uses std::exchange without it
 
 #include <boost/asio.hpp>
@@ -150,6 +153,7 @@ struct Server::Impl {
   std::atomic<std::uint64_t> n_images{0}, n_telemetry{0};
   std::uint64_t tel_seq = 0, img_seq = 0;
   ImageSet img;
+  std::chrono::steady_clock::time_point last_images{};
 };
 
 namespace {
@@ -440,7 +444,10 @@ void Server::Impl::poll() {
       }
     }
   }
-  if (bridge.images(img, img_seq)) {
+  const auto now = std::chrono::steady_clock::now();
+  if (now - last_images >= std::chrono::duration<double>(1.0 / opt.image_rate_hz) &&
+      bridge.images(img, img_seq)) {
+    last_images = now;
     img_seq = img.seq;
     std::array<std::shared_ptr<const std::string>, 3> m;
     m[0] = std::make_shared<const std::string>(
@@ -505,6 +512,9 @@ void Server::Impl::accept() {
 Server::Server(ServerOptions options, Bridge& bridge)
     : impl_(std::make_unique<Impl>(std::move(options), bridge)) {
   auto& o = impl_->opt;
+  if (!(o.image_rate_hz > 0.0 && o.image_rate_hz <= 1000.0)) {
+    throw std::invalid_argument(fmt::format("console image rate {} Hz: expected (0, 1000]", o.image_rate_hz));
+  }
   if (!(o.telemetry_rate_hz > 0.0 && o.telemetry_rate_hz <= 1000.0)) {
     throw std::invalid_argument(
         fmt::format("console telemetry rate {} Hz: expected (0, 1000]", o.telemetry_rate_hz));
@@ -550,7 +560,10 @@ Server::~Server() {
 void Server::start() {
   impl_->accept();
   impl_->schedule();
-  impl_->thread = std::thread([this] { impl_->ioc.run(); });
+  impl_->thread = std::thread([this] {
+    pthread_setname_np(pthread_self(), "palpa-console"); // for top/perf and the e2e's CPU measurement
+    impl_->ioc.run();
+  });
 }
 
 unsigned short Server::port() const noexcept {

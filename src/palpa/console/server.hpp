@@ -33,6 +33,7 @@ struct ServerOptions {
   ProtocolLimits limits{};
   control::ControllerParams controller{}; ///< set_params are checked against these with the new values
   double telemetry_rate_hz = 30.0;
+  double image_rate_hz = 20.0; ///< images to viewers at most this often (the newest set each time)
 };
 
 class Server {

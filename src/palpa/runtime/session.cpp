@@ -8,6 +8,7 @@
 #include <limits>
 #include <memory>
 #include <numbers>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 #include <utility>
@@ -456,8 +457,17 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   // ---- the console (--ui) ------------------------------------------------------
   std::unique_ptr<console::Bridge> bridge;
   std::unique_ptr<console::Server> server;
+  // The console's fan is coarser than the snapshots' (0.3 mm pixels: 2.25x
+  // fewer bytes to send and colour at the frame rate; the RF lines are ~0.4 mm
+  // apart at mid depth anyway). Built only with --ui.
+  const elasto::ScanConvertParams ui_scp{0.3e-3};
+  std::optional<elasto::ScanConverter> ui_conv_b, ui_conv_s;
+  if (ui) {
+    ui_conv_b.emplace(ui_scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples, bmode.image);
+    ui_conv_s.emplace(ui_scp, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples, strain_tpl);
+  }
   const std::size_t fan_n =
-      static_cast<std::size_t>(conv_b.width()) * static_cast<std::size_t>(conv_b.height());
+      ui ? static_cast<std::size_t>(ui_conv_b->width()) * static_cast<std::size_t>(ui_conv_b->height()) : 0;
   std::vector<float> ui_b, ui_s;                          // scan-converted images (imaging thread)
   std::vector<std::uint8_t> ui_strain_fan, ui_strain_map; // the newest published strain, encoded
   constexpr float kStrainRange = 0.04f;                   // images encode strain in ±4 % (PROTOCOL.md)
@@ -465,7 +475,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   double ui_strain_t = 0.0;
   std::uint64_t ui_strain_id = 0;
   if (ui) {
-    bridge = std::make_unique<console::Bridge>(conv_b.width(), conv_b.height(), strain_tpl.lines,
+    bridge = std::make_unique<console::Bridge>(ui_conv_b->width(), ui_conv_b->height(), strain_tpl.lines,
                                                strain_tpl.samples);
     ui_b.resize(fan_n);
     ui_s.resize(fan_n);
@@ -501,11 +511,11 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
                       {"radius_m", g.transducer_radius_m},
                       {"pitch_rad", g.scan_line_pitch},
                       {"axial_resolution_m", g.axial_resolution_m}};
-    hello["fan"] = {{"width", conv_b.width()},
-                    {"height", conv_b.height()},
-                    {"x_min_m", conv_b.x_min_m()},
-                    {"z_min_m", conv_b.z_min_m()},
-                    {"pixel_m", conv_b.pixel_size_m()}};
+    hello["fan"] = {{"width", ui_conv_b->width()},
+                    {"height", ui_conv_b->height()},
+                    {"x_min_m", ui_conv_b->x_min_m()},
+                    {"z_min_m", ui_conv_b->z_min_m()},
+                    {"pixel_m", ui_conv_b->pixel_size_m()}};
     hello["strain_grid"] = {{"lines", strain_tpl.lines},
                             {"samples", strain_tpl.samples},
                             {"offset", {strain_tpl.offset[0], strain_tpl.offset[1]}},
@@ -537,7 +547,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   // Each frame: the B-mode; the strain when a new elastogram was published.
   const auto publish_ui = [&](bool new_strain) {
     (void)elasto::compute_bmode(bp, bmode, elasto_in);
-    (void)conv_b.apply(bmode.image, 0.0f, ui_b.data(), fan_n);
+    (void)ui_conv_b->apply(bmode.image, 0.0f, ui_b.data(), fan_n);
     console::ImageSet& im = bridge->image_back();
     for (std::size_t i = 0; i < fan_n; ++i) {
       im.bmode_fan[i] = static_cast<std::uint8_t>(std::lround(255.0f * std::clamp(ui_b[i], 0.0f, 1.0f)));
@@ -545,7 +555,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     im.bmode_frame_id = elasto_in.frame_id;
     im.bmode_t_rf = elasto_in.timestamp_s - clock0;
     if (new_strain) {
-      (void)conv_s.apply(stage_out, std::numeric_limits<float>::quiet_NaN(), ui_s.data(), fan_n);
+      (void)ui_conv_s->apply(stage_out, std::numeric_limits<float>::quiet_NaN(), ui_s.data(), fan_n);
       for (std::size_t i = 0; i < fan_n; ++i) {
         ui_strain_fan[i] = console::encode_strain(ui_s[i], -kStrainRange, kStrainRange);
       }
@@ -954,10 +964,15 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
                               : kNaN;
     const auto tick_start = WallClock::now();
     if (ui) {
+      // Stamped with its arrival on the session clock (paced to the wall
+      // clock), not with the tick that read it: a tick catching up after a
+      // hiccup must not make a fresh message look old.
       console::HandlerInput h;
       std::uint64_t seq = 0;
-      if (bridge->handler(h, seq)) {
-        console_handler.update(clock, h, seq != handler_seq);
+      std::chrono::steady_clock::time_point received{};
+      if (bridge->handler(h, seq, received)) {
+        const double arrival = clock0 + std::chrono::duration<double>(received - wall_timeline0).count();
+        console_handler.update(std::min(arrival, clock), h, seq != handler_seq);
         handler_seq = seq;
       }
     }
@@ -1338,6 +1353,18 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.notes.push_back(
       fmt::format("control periods missed: {}; robot command watchdog holding the arm: {} ticks",
                   supervisor.last().total_overruns, watchdog_ticks));
+  if (ui) {
+    std::uint64_t n_handler = 0;
+    double max_gap = 0.0;
+    bridge->handler_stats(n_handler, max_gap);
+    d.notes.push_back(
+        fmt::format("console: {} image and {} telemetry messages sent; {} handler messages, longest "
+                    "gap {:.0f} ms",
+                    server->images_sent(), server->telemetry_sent(), n_handler, 1000.0 * max_gap));
+    if (opt.progress != nullptr) {
+      *opt.progress << "sim: " << d.notes.back() << '\n';
+    }
+  }
   if (realtime) {
     d.notes.push_back(
         fmt::format("real time: frame boundaries with RF synthesis still busy (frame dropped): {}; "
