@@ -17,6 +17,17 @@ if(PALPA_SANITIZE)
   add_compile_options(-fsanitize=${PALPA_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${PALPA_SANITIZE})
 endif()
+# libFuzzer harnesses (fuzz/): palpa's libraries and the harnesses get the
+# fuzzer's coverage instrumentation (fuzzer-no-link, in PalpaHelpers.cmake);
+# only the harness binaries link libFuzzer (-fsanitize=fuzzer). Use with
+# PALPA_SANITIZE=address,undefined (scripts/sanitize.sh), whose runtime also
+# serves the instrumentation in the test executables.
+option(PALPA_FUZZ "Build the libFuzzer harnesses in fuzz/ (clang only)" OFF)
+if(PALPA_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PALPA_FUZZ=ON needs clang++ (libFuzzer), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+endif()
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(PalpaHelpers)
@@ -37,6 +48,9 @@ if(PALPA_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
   add_subdirectory(tests)
+endif()
+if(PALPA_BUILD_TESTS OR PALPA_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 if(PALPA_BUILD_BENCH)
   find_package(benchmark REQUIRED)

@@ -4,3 +4,6 @@ palpa_add_test(palpa_runtime_tests SOURCES test_control_demo.cpp test_mode_machi
 # The closed-loop integration run (a 16 s shortened paper scenario).
 palpa_add_test(palpa_session_tests SOURCES test_session.cpp DEPS palpa::runtime nlohmann_json::nlohmann_json)
 target_include_directories(palpa_session_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/apps)
+# The runtime's multi-threaded tests, in their own target so scripts/tsan.sh
+# builds and runs just these under ThreadSanitizer.
+palpa_add_test(palpa_threads_tests SOURCES test_stage_worker.cpp test_session_threads.cpp DEPS palpa::runtime)

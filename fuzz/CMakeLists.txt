@@ -1,0 +1,44 @@
+# libFuzzer harnesses (issue 8). Each harness is one source file defining
+# LLVMFuzzerTestOneInput, registered by one palpa_add_fuzzer() line below:
+#   - always (with PALPA_BUILD_TESTS): <name>_replay, the harness linked with
+#     replay_main.cpp, and the ctest test fuzz.<name> running it over
+#     fuzz/corpus/<name>/ and fuzz/regressions/<name>/ (any compiler);
+#   - with PALPA_FUZZ=ON (clang): <name>, the real libFuzzer binary
+#     (-fsanitize=fuzzer), which scripts/sanitize.sh runs for a bounded time
+#     with fuzz/dict/<name>.dict when that file exists.
+
+add_library(palpa_fuzz_support INTERFACE)
+target_include_directories(palpa_fuzz_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+
+# palpa_add_fuzzer(<name> SOURCES ... DEPS ...)
+function(palpa_add_fuzzer name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  if(PALPA_BUILD_TESTS)
+    add_executable(${name}_replay ${ARG_SOURCES} replay_main.cpp)
+    target_link_libraries(${name}_replay PRIVATE ${ARG_DEPS} palpa_fuzz_support)
+    palpa_warnings(${name}_replay)
+    add_test(NAME fuzz.${name}
+      COMMAND ${name}_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name}
+              ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+  endif()
+  if(PALPA_FUZZ)
+    add_executable(${name} ${ARG_SOURCES})
+    target_link_libraries(${name} PRIVATE ${ARG_DEPS} palpa_fuzz_support)
+    target_compile_options(${name} PRIVATE -fsanitize=fuzzer-no-link)
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+    palpa_warnings(${name})
+    set_property(GLOBAL APPEND PROPERTY PALPA_FUZZERS ${name})
+  endif()
+endfunction()
+
+palpa_add_fuzzer(fuzz_metaimage SOURCES fuzz_metaimage.cpp DEPS palpa::io)
+palpa_add_fuzzer(fuzz_scenario SOURCES fuzz_scenario.cpp DEPS palpa::runtime)
+palpa_add_fuzzer(fuzz_fault_spec SOURCES fuzz_fault_spec.cpp DEPS palpa::runtime)
+
+if(PALPA_FUZZ)
+  # The list scripts/sanitize.sh reads (one name per line).
+  get_property(fuzzers GLOBAL PROPERTY PALPA_FUZZERS)
+  list(JOIN fuzzers "\n" fuzzer_lines)
+  file(WRITE ${PROJECT_BINARY_DIR}/fuzzers.txt "${fuzzer_lines}\n")
+  add_custom_target(palpa_fuzzers DEPENDS ${fuzzers})
+endif()
