@@ -17,11 +17,12 @@ if(PALPA_SANITIZE)
   add_compile_options(-fsanitize=${PALPA_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${PALPA_SANITIZE})
 endif()
-# libFuzzer harnesses (fuzz/): palpa's libraries and the harnesses get the
-# fuzzer's coverage instrumentation (fuzzer-no-link, in PalpaHelpers.cmake);
-# only the harness binaries link libFuzzer (-fsanitize=fuzzer). Use with
+# libFuzzer harnesses (fuzz/): the harnesses and the library sources they
+# exercise get the fuzzer's coverage instrumentation (fuzzer-no-link; the
+# COVERAGE list of each palpa_add_fuzzer in fuzz/CMakeLists.txt), only the
+# harness binaries link libFuzzer (-fsanitize=fuzzer). Use with
 # PALPA_SANITIZE=address,undefined (scripts/sanitize.sh), whose runtime also
-# serves the instrumentation in the test executables.
+# serves that instrumentation in the test executables.
 option(PALPA_FUZZ "Build the libFuzzer harnesses in fuzz/ (clang only)" OFF)
 if(PALPA_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")

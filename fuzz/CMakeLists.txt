@@ -6,13 +6,17 @@
 #   - with PALPA_FUZZ=ON (clang): <name>, the real libFuzzer binary
 #     (-fsanitize=fuzzer), which scripts/sanitize.sh runs for a bounded time
 #     with fuzz/dict/<name>.dict when that file exists.
+# COVERAGE lists the library sources (relative to src/palpa/) whose edges
+# guide the fuzzer: only they get -fsanitize=fuzzer-no-link. Instrumenting
+# every library would put a comparison callback in the hot numeric loops
+# (FEM, RF synthesis, elastography) and slow the whole sanitizer test run.
 
 add_library(palpa_fuzz_support INTERFACE)
 target_include_directories(palpa_fuzz_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 
-# palpa_add_fuzzer(<name> SOURCES ... DEPS ...)
+# palpa_add_fuzzer(<name> SOURCES ... DEPS ... [COVERAGE <layer>/<file>.cpp ...])
 function(palpa_add_fuzzer name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;COVERAGE" ${ARGN})
   if(PALPA_BUILD_TESTS)
     add_executable(${name}_replay ${ARG_SOURCES} replay_main.cpp)
     target_link_libraries(${name}_replay PRIVATE ${ARG_DEPS} palpa_fuzz_support)
@@ -28,12 +32,18 @@ function(palpa_add_fuzzer name)
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
     palpa_warnings(${name})
     set_property(GLOBAL APPEND PROPERTY PALPA_FUZZERS ${name})
+    foreach(src IN LISTS ARG_COVERAGE)
+      string(REGEX REPLACE "/.*" "" layer "${src}")
+      set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/palpa/${src} TARGET_DIRECTORY palpa_${layer}
+        APPEND PROPERTY COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
+    endforeach()
   endif()
 endfunction()
 
-palpa_add_fuzzer(fuzz_metaimage SOURCES fuzz_metaimage.cpp DEPS palpa::io)
-palpa_add_fuzzer(fuzz_scenario SOURCES fuzz_scenario.cpp DEPS palpa::runtime)
-palpa_add_fuzzer(fuzz_fault_spec SOURCES fuzz_fault_spec.cpp DEPS palpa::runtime)
+palpa_add_fuzzer(fuzz_metaimage SOURCES fuzz_metaimage.cpp DEPS palpa::io COVERAGE io/metaimage.cpp)
+palpa_add_fuzzer(fuzz_scenario SOURCES fuzz_scenario.cpp DEPS palpa::runtime
+  COVERAGE io/yaml_section.cpp sim/scenario.cpp sim/phantom.cpp runtime/session_config.cpp runtime/faults.cpp)
+palpa_add_fuzzer(fuzz_fault_spec SOURCES fuzz_fault_spec.cpp DEPS palpa::runtime COVERAGE runtime/faults.cpp)
 
 if(PALPA_FUZZ)
   # The list scripts/sanitize.sh reads (one name per line).

@@ -76,7 +76,10 @@ void read_and_round_trip(const fs::path& dir, const fs::path& mhd, Read read) {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const fs::path& dir = fuzz::scratch_dir(kName);
-  const auto [header, raw] = fuzz::split_at_nul(data, size);
+  // (no structured binding: clang 14 cannot capture one in a lambda)
+  const auto parts = fuzz::split_at_nul(data, size);
+  const std::string_view header = parts.first;
+  const std::string_view raw = parts.second;
   const fs::path mhd = dir / "frame.mhd";
   fuzz::write_file(mhd, header);
   fuzz::write_file(dir / "frame.raw", raw);

@@ -80,7 +80,10 @@ void check(const fs::path& file, std::string_view override_text) {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const fs::path& dir = fuzz::scratch_dir(kName);
-  const auto [yaml, overrides] = fuzz::split_at_nul(data, size);
+  // (no structured binding: clang 14 cannot capture one in a lambda)
+  const auto parts = fuzz::split_at_nul(data, size);
+  const std::string_view yaml = parts.first;
+  const std::string_view overrides = parts.second;
   const fs::path file = dir / "scenario.yaml";
   fuzz::write_file(file, yaml);
   fuzz::guarded(kName, [&] { check(file, overrides); });

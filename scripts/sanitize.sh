@@ -1,15 +1,115 @@
 #!/usr/bin/env bash
-# Builds palpa with AddressSanitizer + UndefinedBehaviorSanitizer in
-# build-asan/ (optimised, with debug info, no benchmarks) and runs every test
-# under them. Any report fails the run (-fno-sanitize-recover=all).
+# Sanitizer stage (CI): builds palpa with clang++ (Debian's clang-14),
+# AddressSanitizer + UndefinedBehaviorSanitizer and libFuzzer instrumentation
+# in build-asan/ (optimised, line tables only, no benchmarks), runs EVERY
+# ctest test under the sanitizers (the fuzz.* replay tests included), then
+# runs each libFuzzer harness (fuzz/) for PALPA_FUZZ_SECONDS, two at a time.
+# Any sanitizer report fails the run (-fno-sanitize-recover=all); any crash,
+# leak, timeout or out-of-memory of a fuzzer fails it too, and the input is
+# kept in build-asan/fuzz-run/<harness>/artifacts/ to be added to
+# fuzz/regressions/<harness>/.
+#
+# Environment:
+#   PALPA_ASAN_DIR      build folder (default: build-asan)
+#   PALPA_FUZZ_SECONDS  seconds per fuzzer (default 60; 0 skips fuzzing)
+#   PALPA_FUZZ_PARALLEL fuzzers run at once (default 2: the CI machine has 2 cores)
+#   CI=true             warnings become errors (as in scripts/setup.sh)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 PALPA_BUILD_DIR=build "$root/scripts/setup.sh" >/dev/null # packages (and the normal build)
 build="${PALPA_ASAN_DIR:-build-asan}"
-cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPALPA_SANITIZE=address,undefined \
-  -DPALPA_BUILD_BENCH=OFF >/dev/null
+seconds="${PALPA_FUZZ_SECONDS:-60}"
+parallel="${PALPA_FUZZ_PARALLEL:-2}"
+werror=OFF
+[[ "${CI:-}" == "true" ]] && werror=ON
+cxx="$(command -v clang++-14 || command -v clang++ || true)"
+[[ -n "$cxx" ]] || { echo "sanitize: clang++ not found (scripts/debian-packages.txt lists clang-14)" >&2; exit 1; }
+
+t_start=$SECONDS
+# -gline-tables-only: the sanitizers' stack traces need file:line only, and
+# full debug info of the Eigen-heavy code doubles the build and link time.
+cmake -S . -B "$build" -G Ninja -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
+  -DPALPA_SANITIZE=address,undefined -DPALPA_FUZZ=ON -DPALPA_BUILD_BENCH=OFF -DPALPA_WERROR="$werror" >/dev/null
 cmake --build "$build" --parallel "$(nproc)"
-cd "$build"
-ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-  ctest --output-on-failure --parallel "$(nproc)"
+t_build=$((SECONDS - t_start))
+
+t_start=$SECONDS
+(
+  cd "$build"
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+    ctest --output-on-failure --parallel "$(nproc)"
+)
+t_tests=$((SECONDS - t_start))
+
+# ------------------------------------------------------------------ fuzzing
+# Each fuzzer works on a copy of its committed corpus (fuzz/corpus/<name>/)
+# in build-asan/fuzz-run/<name>/corpus/, and also reads the committed
+# regressions; neither committed folder is written.
+fuzz_one() {
+  local name="$1" run="$build/fuzz-run/$1"
+  rm -rf "$run"
+  mkdir -p "$run/corpus" "$run/artifacts"
+  cp -R "fuzz/corpus/$name/." "$run/corpus/" 2>/dev/null || true
+  local args=(-max_total_time="$seconds" -print_final_stats=1 -artifact_prefix="$run/artifacts/"
+    -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=16384)
+  [[ -f "fuzz/dict/$name.dict" ]] && args+=(-dict="fuzz/dict/$name.dict")
+  local dirs=("$run/corpus")
+  [[ -d "fuzz/regressions/$name" ]] && dirs+=("fuzz/regressions/$name")
+  local rc=0
+  UBSAN_OPTIONS=print_stacktrace=1 "$build/fuzz/$name" "${args[@]}" "${dirs[@]}" >"$run/log" 2>&1 || rc=$?
+  echo "$rc" >"$run/rc"
+}
+
+t_start=$SECONDS
+failed=()
+if ((seconds > 0)); then
+  mapfile -t fuzzers <"$build/fuzzers.txt"
+  echo "sanitize: fuzzing ${#fuzzers[@]} harness(es) for ${seconds} s each, ${parallel} at a time"
+  running=0
+  for name in "${fuzzers[@]}"; do
+    if ((running >= parallel)); then
+      wait -n
+      running=$((running - 1))
+    fi
+    fuzz_one "$name" &
+    running=$((running + 1))
+  done
+  wait
+  printf '%-18s %12s %9s %8s %8s %8s  %s\n' harness executions exec/s cov ft corpus result
+  for name in "${fuzzers[@]}"; do
+    run="$build/fuzz-run/$name"
+    rc="$(cat "$run/rc" 2>/dev/null || echo 1)"
+    # libFuzzer's last status line: "#N DONE cov: C ft: F corp: U/SIZE ..."
+    last="$(grep -E '^#[0-9]+' "$run/log" | tail -1 || true)"
+    execs="$(sed -n 's/^stat::number_of_executed_units: *//p' "$run/log" | tail -1)"
+    rate="$(sed -n 's/^stat::average_exec_per_sec: *//p' "$run/log" | tail -1)"
+    cov="$(sed -nE 's/.* cov: ([0-9]+).*/\1/p' <<<"$last")"
+    ft="$(sed -nE 's/.* ft: ([0-9]+).*/\1/p' <<<"$last")"
+    corpus="$(find "$run/corpus" -type f | wc -l)"
+    result=ok
+    if [[ "$rc" != 0 ]] || compgen -G "$run/artifacts/*" >/dev/null; then
+      result="FAILED (exit $rc)"
+      failed+=("$name")
+    fi
+    printf '%-18s %12s %9s %8s %8s %8s  %s\n' "$name" "${execs:-?}" "${rate:-?}" "${cov:-?}" "${ft:-?}" \
+      "$corpus" "$result"
+  done
+  for name in "${failed[@]}"; do
+    run="$build/fuzz-run/$name"
+    echo >&2
+    echo "sanitize: fuzzer $name FAILED; its log ($run/log) ends with:" >&2
+    grep -vE '^#[0-9]+|^INFO:|^stat::' "$run/log" | tail -40 >&2
+    for a in "$run"/artifacts/*; do
+      [[ -e "$a" ]] || continue
+      echo "sanitize: the failing input is kept at $a" >&2
+      echo "  reproduce: $build/fuzz/$name $a" >&2
+      echo "  fix the bug, then add the input as a regression test (fuzz.$name replays it):" >&2
+      echo "    cp $a fuzz/regressions/$name/ && git add fuzz/regressions/$name/" >&2
+    done
+  done
+fi
+t_fuzz=$((SECONDS - t_start))
+echo "sanitize: build ${t_build} s, tests ${t_tests} s, fuzzing ${t_fuzz} s"
+((${#failed[@]} == 0)) || { echo "sanitize: ${#failed[@]} fuzzer(s) failed: ${failed[*]}" >&2; exit 1; }

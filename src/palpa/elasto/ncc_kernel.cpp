@@ -116,21 +116,26 @@ struct Terms8 {
   return {c.sxy - (c.sx * inv_n) * sy, syy - sy * sy * inv_n, c.sxx - c.sx * c.sx * inv_n};
 }
 
-// q = rho |rho| = num |num| / (ex ey), 0 where a variance is not positive.
-[[gnu::always_inline]] inline v8f signed_square(v8f num, v8f ey, float ex) noexcept {
+// q[l] = rho |rho| = num |num| / (ex ey), 0 where a variance is not positive.
+// Vectors in by reference, result stored through q: this helper has no target
+// attribute, and clang rejects passing or returning an AVX vector by value
+// between the x86-64-v3 clone and a function compiled without AVX (an ABI
+// change; GCC only warns, -Wpsabi). Inlined, the code is the same.
+[[gnu::always_inline]] inline void store_signed_square(const v8f& num, const v8f& ey, float ex,
+                                                       float* q) noexcept {
   const v8f zero{};
   const v8f den2 = ex * ey;
   const v8f ok = den2 > zero ? den2 : (zero + 1.0f); // avoid 0/0 where a variance vanishes
   v8f r = num * num / ok;                            // rho^2
   r = num < zero ? -r : r;                           // rho |rho|
-  return den2 > zero ? r : zero;
+  r = den2 > zero ? r : zero;
+  std::memcpy(q, &r, sizeof(r));
 }
 } // namespace
 
 PALPA_CLONES void ncc_block8(const float* x, const float* y, int n, float* q) noexcept {
   const Terms8 t = terms8(x, y, n);
-  const v8f r = signed_square(t.num, t.ey, t.ex);
-  std::memcpy(q, &r, sizeof(r));
+  store_signed_square(t.num, t.ey, t.ex, q);
 }
 
 PALPA_CLONES void ncc_block8_pooled(const float* const* x, const float* const* y, int lines, int n,
@@ -143,8 +148,7 @@ PALPA_CLONES void ncc_block8_pooled(const float* const* x, const float* const* y
     ey += t.ey;
     ex += t.ex;
   }
-  const v8f r = signed_square(num, ey, ex);
-  std::memcpy(q, &r, sizeof(r));
+  store_signed_square(num, ey, ex, q);
 }
 
 PALPA_CLONES void convert_line(const std::int16_t* line, int samples, int v0, int v1, float* out) noexcept {
