@@ -40,14 +40,16 @@ void check(const std::string& text) {
     return;
   }
   const bool has_unit = !runtime::magnitude_unit(f.type).empty();
-  if (!(std::isfinite(f.start_s) && f.start_s >= 0.0) || !(std::isfinite(f.duration_s) && f.duration_s > 0.0) ||
-      !std::isfinite(f.magnitude) || (has_unit && !(f.magnitude > 0.0))) {
+  if (!(std::isfinite(f.start_s) && f.start_s >= 0.0) ||
+      !(std::isfinite(f.duration_s) && f.duration_s > 0.0) || !std::isfinite(f.magnitude) ||
+      (has_unit && !(f.magnitude > 0.0))) {
     fuzz::finding(kName, "accepted a spec outside validate_fault's rules: " + text);
   }
   const std::string canonical = std::string(runtime::to_string(f.type)) + ":" + shortest(f.start_s) + ":" +
                                 shortest(f.duration_s) + ":" + shortest(f.magnitude);
   const runtime::FaultSpec g = runtime::parse_fault(canonical); // must not throw
-  if (g.type != f.type || g.start_s != f.start_s || g.duration_s != f.duration_s || g.magnitude != f.magnitude) {
+  if (g.type != f.type || g.start_s != f.start_s || g.duration_s != f.duration_s ||
+      g.magnitude != f.magnitude) {
     fuzz::finding(kName, "'" + text + "' and its canonical form '" + canonical + "' parse differently");
   }
   fuzz::note(kName, "accepted: " + canonical);

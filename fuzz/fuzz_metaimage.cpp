@@ -25,7 +25,8 @@ constexpr const char* kName = "fuzz_metaimage";
 template <class T>
 bool same(const io::PreScanImage<T>& a, const io::PreScanImage<T>& b) {
   // Bitwise data comparison: NaN markers of float maps must survive as they are.
-  return a.geometry == b.geometry && a.lines == b.lines && a.samples == b.samples && a.data.size() == b.data.size() &&
+  return a.geometry == b.geometry && a.lines == b.lines && a.samples == b.samples &&
+         a.data.size() == b.data.size() &&
          (a.data.empty() || std::memcmp(a.data.data(), b.data.data(), a.data.size() * sizeof(T)) == 0) &&
          a.timestamp_s == b.timestamp_s && a.frame_id == b.frame_id && a.offset[0] == b.offset[0] &&
          a.offset[1] == b.offset[1] && a.spacing[0] == b.spacing[0] && a.spacing[1] == b.spacing[1];
@@ -85,8 +86,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   fuzz::write_file(dir / "frame.raw", raw);
   fuzz::guarded(kName, [&] {
     read_and_round_trip(dir, mhd, [](const fs::path& p) { return io::read_rf(p); });
-    read_and_round_trip(dir, mhd, [](const fs::path& p) { return io::read_float_map(p, io::NanPolicy::reject); });
-    read_and_round_trip(dir, mhd, [](const fs::path& p) { return io::read_float_map(p, io::NanPolicy::allow); });
+    read_and_round_trip(dir, mhd,
+                        [](const fs::path& p) { return io::read_float_map(p, io::NanPolicy::reject); });
+    read_and_round_trip(dir, mhd,
+                        [](const fs::path& p) { return io::read_float_map(p, io::NanPolicy::allow); });
   });
   return 0;
 }

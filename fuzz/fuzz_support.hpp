@@ -86,7 +86,8 @@ inline void write_file(const std::filesystem::path& file, std::string_view bytes
 
 /// The input split at its first NUL byte: (before, after); `after` is empty
 /// when there is no NUL.
-inline std::pair<std::string_view, std::string_view> split_at_nul(const std::uint8_t* data, std::size_t size) {
+inline std::pair<std::string_view, std::string_view> split_at_nul(const std::uint8_t* data,
+                                                                  std::size_t size) {
   const std::string_view all(reinterpret_cast<const char*>(data), size);
   const std::size_t nul = all.find('\0');
   if (nul == std::string_view::npos) {

@@ -9,12 +9,17 @@
 # kept in build-asan/fuzz-run/<harness>/artifacts/ to be added to
 # fuzz/regressions/<harness>/.
 #
+#   scripts/sanitize.sh             build, all tests, fuzzing (CI)
+#   scripts/sanitize.sh --fuzz-only build only the fuzzers, fuzz (no tests)
+#
 # Environment:
 #   PALPA_ASAN_DIR      build folder (default: build-asan)
 #   PALPA_FUZZ_SECONDS  seconds per fuzzer (default 60; 0 skips fuzzing)
 #   PALPA_FUZZ_PARALLEL fuzzers run at once (default 2: the CI machine has 2 cores)
 #   CI=true             warnings become errors (as in scripts/setup.sh)
 set -euo pipefail
+mode="${1:-all}"
+[[ "$mode" == all || "$mode" == --fuzz-only ]] || { echo "usage: scripts/sanitize.sh [--fuzz-only]" >&2; exit 2; }
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 PALPA_BUILD_DIR=build "$root/scripts/setup.sh" >/dev/null # packages (and the normal build)
@@ -32,15 +37,21 @@ t_start=$SECONDS
 cmake -S . -B "$build" -G Ninja -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
   -DPALPA_SANITIZE=address,undefined -DPALPA_FUZZ=ON -DPALPA_BUILD_BENCH=OFF -DPALPA_WERROR="$werror" >/dev/null
-cmake --build "$build" --parallel "$(nproc)"
+if [[ "$mode" == --fuzz-only ]]; then
+  cmake --build "$build" --parallel "$(nproc)" --target palpa_fuzzers
+else
+  cmake --build "$build" --parallel "$(nproc)"
+fi
 t_build=$((SECONDS - t_start))
 
 t_start=$SECONDS
-(
-  cd "$build"
-  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-    ctest --output-on-failure --parallel "$(nproc)"
-)
+if [[ "$mode" == all ]]; then
+  (
+    cd "$build"
+    ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+      ctest --output-on-failure --parallel "$(nproc)"
+  )
+fi
 t_tests=$((SECONDS - t_start))
 
 # ------------------------------------------------------------------ fuzzing

@@ -141,7 +141,16 @@ TEST(SimCli, SigintEndsTheRunThroughAControlledStopWithACompleteFolder) {
   EXPECT_NE(r.output.find("exit=130"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("interrupted"), std::string::npos) << r.output;
   const auto csv = test::read_csv(out / "telemetry.csv");
-  EXPECT_GT(csv.rows.size(), 10u);  // the rows up to the stop are all there
+  // The rows up to the stop are all there: one per 10 ms from t = 0, none
+  // lost. (How many depends on the machine's speed: a sanitizer build on a
+  // loaded machine simulates well under 0.1 s in that second.)
+  ASSERT_GT(csv.rows.size(), 0u);
+  const int t_col = csv.column("t");
+  ASSERT_GE(t_col, 0);
+  for (std::size_t i = 0; i < csv.rows.size(); ++i) {
+    ASSERT_NEAR(std::stod(csv.rows[i][static_cast<std::size_t>(t_col)]), 0.01 * static_cast<double>(i), 1e-6)
+        << "row " << i;
+  }
   EXPECT_LT(csv.rows.size(), 800u); // and it stopped well before the end
   const auto s = summary(out);
   EXPECT_TRUE(s.contains("force_rms_error_N"));

@@ -248,6 +248,10 @@ void apply_override(YAML::Node& root, const Override& o, const std::string& sour
   if (!root.IsDefined() || root.IsNull()) {
     root = YAML::Node(YAML::NodeType::Map);
   }
+  if (!root.IsMap()) { // yaml-cpp's operator[] would throw its own error on a scalar or list
+    throw io::ConfigError(fmt::format("{}: override '{}': the file's top level is {}, not a mapping", source,
+                                      o.path, io::show(root)));
+  }
   set(root, 0);
 }
 
