@@ -62,6 +62,10 @@ void YamlSection::check_keys(const std::vector<std::string>& keys) const {
     config_fail(source_, prefix_.empty() ? "(top level)" : prefix_, show(node_), "a mapping");
   }
   for (const auto& kv : node_) {
+    if (!kv.first.IsScalar()) { // a list or mapping as a key (`{[a, b]: 1}`, `? [a]`): as<string> would throw
+      config_fail(source_, prefix_.empty() ? "(top level)" : prefix_, show(kv.first) + ": " + show(kv.second),
+                  "keys that are names, not lists or mappings");
+    }
     const auto name = kv.first.as<std::string>();
     bool known = false;
     std::string list;
