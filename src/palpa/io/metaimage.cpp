@@ -716,6 +716,11 @@ MetaHeader parse_header(const std::filesystem::path& mhd) {
       ms = int_value<std::uint64_t>(kv, "Timestamp", *ts, tokens[0], "an unsigned integer (ms since epoch)");
       have_ms = true;
       h.timestamp_s = static_cast<double>(ms) / kMsPerSecond;
+      // Near 2^64 ms the time in seconds rounds up to a value whose ms no
+      // longer fit a uint64: the writer would refuse the image.
+      if (!timestamp_ok(h.timestamp_s)) {
+        kv.bad("Timestamp", *ts, "an unsigned integer (ms since epoch) below 2^64 once converted to seconds");
+      }
     }
   }
   if (const Entry* e = kv.find("PalpaTimestamp")) {
