@@ -5,3 +5,10 @@ palpa_add_library(elasto
   SOURCES estimator.cpp ncc_kernel.cpp metrics.cpp sequence.cpp bmode.cpp scan_convert.cpp
           overlay.cpp
   DEPS palpa::io PkgConfig::FFTW3F PNG::PNG)
+# ThreadSanitizer (g++) instruments the ifunc resolvers of target_clones
+# with function entry/exit hooks, which the dynamic loader runs before the
+# TSan runtime is up: a crash at start-up. Without those hooks the memory
+# accesses are still checked (only the file's frames leave race reports).
+if(PALPA_SANITIZE MATCHES "thread")
+  set_property(SOURCE ncc_kernel.cpp APPEND PROPERTY COMPILE_OPTIONS --param=tsan-instrument-func-entry-exit=0)
+endif()

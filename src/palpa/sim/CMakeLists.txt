@@ -7,3 +7,7 @@ palpa_add_library(sim
 # The per-scatterer loop of rf.cpp vectorises only without errno on sqrt and
 # without FP-trap semantics on float->int conversions (no traps are enabled).
 set_source_files_properties(rf.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+# ThreadSanitizer: rf.cpp has target_clones, see src/palpa/elasto/CMakeLists.txt.
+if(PALPA_SANITIZE MATCHES "thread")
+  set_property(SOURCE rf.cpp APPEND PROPERTY COMPILE_OPTIONS --param=tsan-instrument-func-entry-exit=0)
+endif()
