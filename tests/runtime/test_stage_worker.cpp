@@ -120,7 +120,7 @@ TEST(StageWorker, ManyRoundsHandDataBackAndForth) {
     w.wait();
     // Σ (2 (round·n + i) + 1) over i < n = 2 round n² + n (n - 1) + n.
     const auto n = static_cast<std::int64_t>(kSize);
-    ASSERT_EQ(checksum, 2 * round * n * n + n * (n - 1) + n) << "round " << round;
+    ASSERT_EQ(checksum, 2 * static_cast<std::int64_t>(round) * n * n + n * (n - 1) + n) << "round " << round;
     ASSERT_EQ(output[kSize - 1], 2 * input[kSize - 1] + 1) << "round " << round;
   }
 }
