@@ -17,6 +17,18 @@ if(PALPA_SANITIZE)
   add_compile_options(-fsanitize=${PALPA_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${PALPA_SANITIZE})
 endif()
+# libFuzzer harnesses (fuzz/): the harnesses and the library sources they
+# exercise get the fuzzer's coverage instrumentation (fuzzer-no-link; the
+# COVERAGE list of each palpa_add_fuzzer in fuzz/CMakeLists.txt), only the
+# harness binaries link libFuzzer (-fsanitize=fuzzer). Use with
+# PALPA_SANITIZE=address,undefined (scripts/sanitize.sh), whose runtime also
+# serves that instrumentation in the test executables.
+option(PALPA_FUZZ "Build the libFuzzer harnesses in fuzz/ (clang only)" OFF)
+if(PALPA_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PALPA_FUZZ=ON needs clang++ (libFuzzer), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+endif()
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(PalpaHelpers)
@@ -37,6 +49,9 @@ if(PALPA_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
   add_subdirectory(tests)
+endif()
+if(PALPA_BUILD_TESTS OR PALPA_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 if(PALPA_BUILD_BENCH)
   find_package(benchmark REQUIRED)

@@ -7,3 +7,6 @@ target_include_directories(palpa_session_tests PRIVATE ${PROJECT_SOURCE_DIR}/tes
 # Each fault injected through the closed loop (one short session per fault).
 palpa_add_test(palpa_fault_tests SOURCES test_session_faults.cpp DEPS palpa::runtime)
 target_include_directories(palpa_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/apps)
+# The runtime's multi-threaded tests, in their own target so scripts/tsan.sh
+# builds and runs just these under ThreadSanitizer.
+palpa_add_test(palpa_threads_tests SOURCES test_stage_worker.cpp test_session_threads.cpp DEPS palpa::runtime)
