@@ -44,6 +44,8 @@ palpa_add_fuzzer(fuzz_metaimage SOURCES fuzz_metaimage.cpp DEPS palpa::io COVERA
 palpa_add_fuzzer(fuzz_scenario SOURCES fuzz_scenario.cpp DEPS palpa::runtime
   COVERAGE io/yaml_section.cpp sim/scenario.cpp sim/phantom.cpp runtime/session_config.cpp runtime/faults.cpp)
 palpa_add_fuzzer(fuzz_fault_spec SOURCES fuzz_fault_spec.cpp DEPS palpa::runtime COVERAGE runtime/faults.cpp)
+palpa_add_fuzzer(fuzz_console_message SOURCES fuzz_console_message.cpp DEPS palpa::console
+  COVERAGE console/protocol.cpp)
 
 if(PALPA_FUZZ)
   # The list scripts/sanitize.sh reads (one name per line).

@@ -36,7 +36,8 @@ t_start=$SECONDS
 # full debug info of the Eigen-heavy code doubles the build and link time.
 cmake -S . -B "$build" -G Ninja -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
-  -DPALPA_SANITIZE=address,undefined -DPALPA_FUZZ=ON -DPALPA_BUILD_BENCH=OFF -DPALPA_WERROR="$werror" >/dev/null
+  -DPALPA_SANITIZE=address,undefined -DPALPA_FUZZ=ON -DPALPA_BUILD_BENCH=OFF -DPALPA_WEB_TESTS=OFF \
+  -DPALPA_WERROR="$werror" >/dev/null
 if [[ "$mode" == --fuzz-only ]]; then
   cmake --build "$build" --parallel "$(nproc)" --target palpa_fuzzers
 else
@@ -44,12 +45,19 @@ else
 fi
 t_build=$((SECONDS - t_start))
 
+# Left to the Release build: the two long closed-loop runs (SessionRun.*, a
+# 16 s run and the determinism check, 10 min under ASan). The same session
+# code runs here in the ten fault-injection sessions (FaultInjection.*), the
+# threaded session and the CLI tests. The web console's tests (JavaScript,
+# and a real-time browser test that an ASan build cannot pace) are also the
+# Release build's; the console server's own tests run here.
+asan_exclude='^SessionRun\.'
 t_start=$SECONDS
 if [[ "$mode" == all ]]; then
   (
     cd "$build"
     ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-      ctest --output-on-failure --parallel "$(nproc)"
+      ctest --output-on-failure --parallel "$(nproc)" -E "$asan_exclude"
   )
 fi
 t_tests=$((SECONDS - t_start))

@@ -61,6 +61,7 @@ TEST(ConsoleProtocol, BadMessagesAreNamedAndCarryTheirId) {
   };
   for (const Case& c : {
            Case{"{not json", "not JSON"},
+           Case{R"({"type":"roi","id":1,"u":1e400,"v":0})", "not JSON"}, // found by fuzz_console_message
            Case{"[1,2]", "expected a JSON object"},
            Case{R"({"id":1})", "'type' is missing"},
            Case{R"({"type":"dance","id":1})", "unknown message type 'dance'"},

@@ -109,7 +109,7 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) { // parse_error, and out_of_range for a number beyond double (1e400)
     throw ProtocolError(fmt::format("not JSON ({}): expected one JSON object with a 'type'", e.what()),
                         std::nullopt);
   }
