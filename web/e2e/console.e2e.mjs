@@ -1,0 +1,290 @@
+#!/usr/bin/env node
+// End-to-end test of the console in Debian's headless chromium.
+//
+//   npm run e2e -- --mock                          (the mock server, mock/mock-server.mjs)
+//   npm run e2e -- --palpa /path/to/palpa          (`palpa sim --ui --port P --out TMP`)
+//   options: --shots DIR (screenshots; default a new temp folder, printed)
+//            --chromium PATH (default /usr/bin/chromium)
+//            --timeout S (per step, default 30)
+//            -- ARGS...  (appended to the server's command line)
+//
+// Needs `npm run build` first (the server serves web/dist/). Every check is
+// made through the server where it can be: a second WebSocket (npm `ws`)
+// watches telemetry as a viewer. Exits non-zero with the failing step on any
+// failure; the server and the browser are ended in every case.
+import { spawn } from 'node:child_process';
+import { mkdtempSync, mkdirSync, rmSync, existsSync } from 'node:fs';
+import { createServer } from 'node:net';
+import { tmpdir } from 'node:os';
+import { dirname, join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+import WebSocket from 'ws';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const webDir = resolve(here, '..');
+
+// ------------------------------------------------------------------ arguments
+const argv = process.argv.slice(2);
+const dd = argv.indexOf('--');
+const extra = dd >= 0 ? argv.slice(dd + 1) : [];
+const args = dd >= 0 ? argv.slice(0, dd) : argv;
+const opt = (name) => {
+  const i = args.indexOf(`--${name}`);
+  return i >= 0 ? args[i + 1] : undefined;
+};
+const useMock = args.includes('--mock');
+const palpa = opt('palpa');
+if (!useMock && !palpa) {
+  console.error('usage: npm run e2e -- (--mock | --palpa /path/to/palpa) [--shots DIR] [--chromium PATH] [--timeout S] [-- server args]');
+  process.exit(2);
+}
+const chromiumPath = opt('chromium') ?? '/usr/bin/chromium';
+const stepTimeout = Number(opt('timeout') ?? 30) * 1000;
+const shots = resolve(opt('shots') ?? mkdtempSync(join(tmpdir(), 'palpa-e2e-shots-')));
+mkdirSync(shots, { recursive: true });
+
+// ------------------------------------------------------------------ helpers
+class StepFailure extends Error {}
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+let passed = 0;
+let currentStep = 'start';
+const step = (name) => {
+  currentStep = name;
+  console.log(`e2e: … ${name}`);
+};
+const ok = (what) => {
+  passed++;
+  console.log(`e2e: ok ${what}`);
+};
+async function waitFor(pred, what, timeout = stepTimeout, every = 50) {
+  const t0 = Date.now();
+  let last;
+  while (Date.now() - t0 < timeout) {
+    try {
+      last = await pred();
+      if (last) return last;
+    } catch (e) {
+      last = e;
+    }
+    await sleep(every);
+  }
+  throw new StepFailure(`timed out after ${(timeout / 1000).toFixed(0)} s waiting for ${what}${last instanceof Error ? ` (${last.message})` : ''}`);
+}
+function freePort() {
+  return new Promise((res, rej) => {
+    const s = createServer();
+    s.once('error', rej);
+    s.listen(0, '127.0.0.1', () => {
+      const p = s.address().port;
+      s.close(() => res(p));
+    });
+  });
+}
+
+let server = null, browser = null, viewer = null, userDir = null, outDir = null;
+const serverLog = [];
+
+async function cleanup() {
+  try { viewer?.terminate(); } catch { /* gone */ }
+  try { await browser?.close(); } catch { /* gone */ }
+  if (server && server.exitCode === null && server.signalCode === null) {
+    server.kill('SIGINT'); // palpa ends a --ui run cleanly on SIGINT
+    const t0 = Date.now();
+    while (server.exitCode === null && server.signalCode === null && Date.now() - t0 < 5000) await sleep(50);
+    if (server.exitCode === null && server.signalCode === null) server.kill('SIGKILL');
+  }
+  for (const d of [userDir, outDir]) if (d) rmSync(d, { recursive: true, force: true });
+}
+for (const sig of ['SIGINT', 'SIGTERM']) process.on(sig, async () => {
+  await cleanup();
+  process.exit(130);
+});
+
+// ------------------------------------------------------------------ the test
+async function main() {
+  step('web/dist exists');
+  if (!existsSync(join(webDir, 'dist', 'index.html'))) throw new StepFailure(`no ${join(webDir, 'dist', 'index.html')}: run \`npm run build\` in web/ first`);
+  if (!existsSync(chromiumPath)) throw new StepFailure(`no chromium at ${chromiumPath}: apt-get install -y chromium`);
+
+  step('server starts');
+  const port = await freePort();
+  let cmd, cmdArgs;
+  if (useMock) {
+    cmd = process.execPath;
+    cmdArgs = [join(webDir, 'mock', 'mock-server.mjs'), '--port', String(port), ...extra];
+  } else {
+    outDir = mkdtempSync(join(tmpdir(), 'palpa-e2e-run-'));
+    cmd = resolve(palpa);
+    cmdArgs = ['sim', '--ui', '--port', String(port), '--out', outDir, ...extra];
+  }
+  console.log(`e2e: ${cmd} ${cmdArgs.join(' ')}`);
+  server = spawn(cmd, cmdArgs, { stdio: ['ignore', 'pipe', 'pipe'], cwd: useMock ? webDir : resolve(webDir, '..') });
+  let base = null;
+  const onOut = (chunk) => {
+    for (const line of chunk.toString().split('\n')) {
+      if (!line) continue;
+      serverLog.push(line);
+      if (serverLog.length > 200) serverLog.shift();
+      const m = /console at (http:\/\/[^\s]+)/.exec(line);
+      if (m && !base) base = m[1].replace(/\/$/, '');
+    }
+  };
+  server.stdout.on('data', onOut);
+  server.stderr.on('data', onOut);
+  await waitFor(() => {
+    if (server.exitCode !== null) throw new StepFailure(`server exited with ${server.exitCode} before printing "console at http://..."`);
+    return base;
+  }, 'the server to print "console at http://127.0.0.1:<port>"', Math.max(stepTimeout, 90000));
+  ok(`server up at ${base}`);
+
+  step('viewer WebSocket connects');
+  const wsUrl = base.replace(/^http/, 'ws') + '/ws';
+  let hello = null, tel = null, telCount = 0;
+  viewer = new WebSocket(wsUrl);
+  viewer.binaryType = 'arraybuffer';
+  viewer.on('message', (data, isBinary) => {
+    if (isBinary) return;
+    const m = JSON.parse(data.toString());
+    if (m.type === 'hello') hello = m;
+    if (m.type === 'telemetry') {
+      tel = m;
+      telCount++;
+    }
+  });
+  viewer.on('error', () => {});
+  await waitFor(() => hello && tel, 'hello and telemetry on the viewer socket');
+  ok(`viewer ${hello.client_id} sees telemetry (mode ${tel.mode})`);
+
+  step('page loads');
+  userDir = mkdtempSync(join(tmpdir(), 'palpa-e2e-chromium-'));
+  // a fresh profile (playwright passes it as --user-data-dir)
+  browser = await chromium.launchPersistentContext(userDir, {
+    executablePath: chromiumPath,
+    headless: true,
+    viewport: { width: 1500, height: 1250 },
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking',
+      '--disable-component-update', '--disable-sync'],
+  });
+  const page = browser.pages()[0] ?? (await browser.newPage());
+  const pageErrors = [];
+  page.on('pageerror', (e) => pageErrors.push(String(e)));
+  page.on('console', (m) => { if (m.type() === 'error') pageErrors.push(`console: ${m.text()}`); });
+  await page.goto(base + '/', { waitUntil: 'load' });
+  await waitFor(() => page.evaluate(() => window.__palpa?.clientId() ?? null), 'the page to receive its hello');
+  const pageClient = await page.evaluate(() => window.__palpa.clientId());
+  await waitFor(() => page.evaluate(() => window.__palpa.framesDrawn() > 2), 'the page to draw B-mode frames');
+  await page.screenshot({ path: join(shots, '01-loaded.png') });
+  ok(`page loaded, connected as viewer ${pageClient}`);
+
+  const bmodeHash = () => page.evaluate(() => {
+    const c = document.getElementById('bmode');
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let h = 2166136261, lit = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      h = Math.imul(h ^ d[i], 16777619);
+      if (d[i] > 0) lit++;
+    }
+    return { h: h >>> 0, lit };
+  });
+
+  step('force plot receives data');
+  const p0 = await page.evaluate(() => window.__palpa.forcePoints());
+  await waitFor(() => page.evaluate((p) => window.__palpa.forcePoints() > Math.max(10, p), p0), 'force plot points');
+  ok(`force plot has ${await page.evaluate(() => window.__palpa.forcePoints())} points`);
+
+  step('Take control');
+  await page.click('#btn-take');
+  await waitFor(() => tel.controller_id === pageClient, `telemetry controller_id = ${pageClient}`);
+  ok('the server says the page holds control');
+
+  step('Start palpation');
+  await waitFor(() => page.isEnabled('#btn-palpation'), 'Start palpation enabled (mode idle)');
+  await page.click('#btn-palpation');
+  await waitFor(() => tel.mode === 'palpation', 'telemetry mode = palpation');
+  ok('mode palpation (server)');
+  await waitFor(() => tel.contact && tel.f_meas > 1, 'contact with f_meas > 1 N', Math.max(stepTimeout, 30000));
+  ok(`contact, f_meas = ${tel.f_meas.toFixed(2)} N`);
+
+  step('B-mode canvas changes over time');
+  const h1 = await bmodeHash();
+  if (h1.lit === 0) throw new StepFailure('the B-mode canvas is black');
+  await waitFor(async () => (await bmodeHash()).h !== h1.h, 'a different B-mode pixel hash', 10000, 200);
+  ok('B-mode pixels change between two moments');
+  await page.screenshot({ path: join(shots, '02-palpation.png') });
+
+  step('Teleoperation');
+  await waitFor(() => page.isEnabled('#btn-teleop'), 'Teleoperation enabled');
+  await page.click('#btn-teleop');
+  await waitFor(() => tel.mode === 'teleoperation', 'telemetry mode = teleoperation');
+  await sleep(500); // the page's handler stream must keep the haptic watchdog quiet
+  if (tel.mode !== 'teleoperation') throw new StepFailure(`teleoperation did not hold: mode ${tel.mode}, degraded "${tel.degraded}"`);
+  ok('mode teleoperation (server), held for 0.5 s');
+  await page.screenshot({ path: join(shots, '03-teleoperation.png') });
+
+  step('Haptic feedback');
+  await page.click('#btn-haptic');
+  await waitFor(() => tel.mode === 'haptic_feedback' && tel.roi, 'telemetry mode = haptic_feedback with a roi');
+  ok(`mode haptic_feedback (server), roi u ${tel.roi.u.toFixed(1)} v ${tel.roi.v.toFixed(0)}`);
+
+  step('drag the ROI on the strain map');
+  const g = hello.strain_grid, probe = hello.probe;
+  const r0 = { ...tel.roi };
+  const target = {
+    u: Math.min(probe.lines - 1 - r0.w_lines, Math.max(r0.w_lines, r0.u + (r0.u < probe.lines / 2 ? 25 : -25))),
+    v: Math.min(probe.samples - 1 - r0.h_samples, Math.max(r0.h_samples, r0.v + (r0.v < probe.samples / 2 ? 600 : -600))),
+  };
+  const box = await page.locator('#map-stack').boundingBox();
+  const toClient = (u, v) => ({
+    x: box.x + (((u - g.offset[0]) / g.spacing[0] + 0.5) * box.width) / g.lines,
+    y: box.y + (((v - g.offset[1]) / g.spacing[1] + 0.5) * box.height) / g.samples,
+  });
+  const a = toClient(r0.u, r0.v), b = toClient(target.u, target.v);
+  await page.mouse.move(a.x, a.y);
+  await page.mouse.down();
+  for (let k = 1; k <= 10; k++) {
+    await page.mouse.move(a.x + ((b.x - a.x) * k) / 10, a.y + ((b.y - a.y) * k) / 10);
+    await sleep(40);
+  }
+  await page.mouse.up();
+  await waitFor(() => tel.roi && Math.abs(tel.roi.u - target.u) < 1.5 && Math.abs(tel.roi.v - target.v) < 2 * g.spacing[1] + 1,
+    `telemetry roi near u ${target.u.toFixed(1)}, v ${target.v.toFixed(0)} (was u ${r0.u.toFixed(1)}, v ${r0.v.toFixed(0)})`);
+  ok(`ROI moved in telemetry: (${r0.u.toFixed(1)}, ${r0.v.toFixed(0)}) → (${tel.roi.u.toFixed(1)}, ${tel.roi.v.toFixed(0)})`);
+  await page.screenshot({ path: join(shots, '04-haptic-roi.png') });
+
+  step('Stop button');
+  await page.click('#btn-stop');
+  await waitFor(() => tel.mode === 'safe_stop', 'telemetry mode = safe_stop');
+  ok('STOP button: safe_stop (server)');
+  await page.screenshot({ path: join(shots, '05-safe-stop.png') });
+
+  step('Reset, then Escape key stops');
+  await waitFor(() => page.isEnabled('#btn-reset'), 'Reset enabled');
+  await page.click('#btn-reset');
+  await waitFor(() => tel.mode === 'idle', 'telemetry mode = idle after Reset');
+  await page.keyboard.press('Escape');
+  await waitFor(() => tel.mode === 'safe_stop', 'telemetry mode = safe_stop after Escape');
+  ok('Reset → idle, Escape → safe_stop (server)');
+
+  step('no errors in the page');
+  if (pageErrors.length) throw new StepFailure(`page errors:\n  ${pageErrors.join('\n  ')}`);
+  ok(`no page errors (${telCount} telemetry messages seen by the viewer)`);
+}
+
+let failed = 0;
+try {
+  await main();
+} catch (e) {
+  failed = 1;
+  console.error(`\nE2E FAILED at "${currentStep}": ${e instanceof StepFailure ? e.message : e?.stack ?? e}`);
+  if (serverLog.length) console.error(`last server output:\n  ${serverLog.slice(-15).join('\n  ')}`);
+  try {
+    const pages = browser?.pages() ?? [];
+    if (pages[0]) await pages[0].screenshot({ path: join(shots, 'failure.png') });
+  } catch { /* no page */ }
+} finally {
+  await cleanup();
+}
+console.log(`e2e: screenshots in ${shots}`);
+console.log(`e2e: ${passed} passed, ${failed} failed`);
+process.exit(failed ? 1 : 0);
