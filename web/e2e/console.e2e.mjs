@@ -94,7 +94,7 @@ async function cleanup() {
     while (server.exitCode === null && server.signalCode === null && Date.now() - t0 < 5000) await sleep(50);
     if (server.exitCode === null && server.signalCode === null) server.kill('SIGKILL');
   }
-  for (const d of [userDir, outDir]) if (d) rmSync(d, { recursive: true, force: true });
+  for (const d of [userDir, process.env.PALPA_E2E_KEEP ? null : outDir]) if (d) rmSync(d, { recursive: true, force: true });
 }
 for (const sig of ['SIGINT', 'SIGTERM']) process.on(sig, async () => {
   await cleanup();

@@ -3,14 +3,14 @@
  * view, the controls and the virtual handler to the page (index.html).
  */
 import './style.css';
-import { colourAt, legendTicks, type OverlayStyle } from './colormap';
+import { buildLut, colourAt, colourise, greyToRgba, legendTicks, type OverlayStyle } from './colormap';
 import { consoleSocketUrl, type ConnState } from './connection';
 import { roiOutlineFan, roiRectMap, type Geometry, type RoiBox, type UV } from './geometry';
 import { VirtualHandler, padFraction } from './handler';
 import { commandAllowed, MODE_LABEL } from './modes';
 import { LivePlot } from './plots';
 import {
-  encodeClient, parseServerText, PARAM_NAMES, ProtocolError, validateParams,
+  encodeClient, parseImage, parseServerText, PARAM_NAMES, ProtocolError, validateParams,
   type ClientMessage, type CommandName, type Hello, type ImageHeader, type ImageKind as ImageKind2, type ParamName, type Telemetry, type WithoutId,
 } from './protocol';
 import { canvasToRf, clientToCanvas, RoiDrag, Throttle, type ImageKind } from './roi';
@@ -42,6 +42,18 @@ let telArrival = 0; // performance.now() when the last telemetry came
 interface DecodedImage { header: ImageHeader; rgba: Uint8ClampedArray }
 /** Newest decoded image per kind, waiting for the next animation frame (the worker sends the next one only after it is drawn). */
 const ready = new Map<ImageKind2, DecodedImage>();
+const lastRaw = new Map<ImageKind2, ArrayBuffer>(); // the newest strain images, re-coloured on a style change
+/** Grey or colour map → RGBA, on the page's thread (the network worker stays free for the handler stream). */
+function decodeImage(buf: ArrayBuffer): DecodedImage {
+  const { header, pixels } = parseImage(buf);
+  const rgba = new Uint8ClampedArray(pixels.length * 4);
+  if (header.kind === 'bmode_fan') greyToRgba(pixels, rgba);
+  else colourise(pixels, buildLut(header.strain_min!, header.strain_max!, style), rgba);
+  return { header, rgba };
+}
+function recolour(): void {
+  for (const [k, b] of lastRaw) if (!ready.has(k)) ready.set(k, decodeImage(b));
+}
 const netStats = { received: 0, dropped: 0, buffered: 0 };
 
 // The socket, the image decoding and the handler stream live in a worker (net.worker.ts).
@@ -63,8 +75,14 @@ net.onmessage = (ev: MessageEvent<FromWorker>) => {
     case 'text':
       onText(m.text);
       break;
-    case 'image':
-      ready.set(m.header.kind, { header: m.header, rgba: new Uint8ClampedArray(m.rgba) });
+    case 'raw':
+      if (m.kind !== 'bmode_fan') lastRaw.set(m.kind, m.buf);
+      try {
+        ready.set(m.kind, decodeImage(m.buf));
+      } catch (e) {
+        log('err', `image dropped: ${e instanceof Error ? e.message : String(e)}`);
+        toNet({ op: 'ack', kind: m.kind });
+      }
       break;
     case 'error':
       log('err', m.message);
@@ -560,7 +578,7 @@ function readStyle(): void {
   $('range-hi').classList.toggle('invalid', !ok);
   if (!ok) return;
   style = { lo, hi, opacity };
-  toNet({ op: 'style', style });
+  recolour();
   drawLegend();
 }
 for (const id of ['range-lo', 'range-hi', 'opacity']) $(id).addEventListener('input', () => {
@@ -578,7 +596,6 @@ function setRange(lo: number, hi: number): void {
   readStyle();
 }
 drawLegend();
-toNet({ op: 'style', style });
 
 // ------------------------------------------------------------------ frame loop
 function blit(canvasId: string, img: DecodedImage): void {

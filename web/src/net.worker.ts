@@ -2,13 +2,14 @@
  * The console's network worker: it owns the WebSocket (so that a busy or
  * frozen page cannot stall the handler stream the server's 100 ms haptic
  * watchdog listens to), reconnects with back-off, forwards text messages to
- * the page, and decodes images (grey or colour map → RGBA) off the page's
- * thread.
+ * the page, and hands images on. It does nothing heavy: the 20 ms handler
+ * timer must never wait behind image decoding (measured: with the decoding
+ * here, a loaded machine stretched the stream's gaps past the server's 100 ms
+ * watchdog), so the page decodes the images it is about to draw.
  *
- * Nothing queues: per image kind only the newest undecoded message is kept,
- * and a decoded image is posted only once the page took the previous one of
- * that kind (it acknowledges each), so a slow page sees fewer frames, never
- * older ones.
+ * Nothing queues: per image kind only the newest message is kept, and one is
+ * posted only once the page took the previous one of that kind (it
+ * acknowledges each), so a slow page sees fewer frames, never older ones.
  *
  * Handler stream (PROTOCOL.md `handler`): the page posts its virtual
  * handler's pose whenever it computes one; the worker sends the latest pose
@@ -18,9 +19,8 @@
  * stream alive.
  */
 /// <reference lib="webworker" />
-import { buildLut, colourise, greyToRgba, type OverlayStyle } from './colormap';
 import { backoffDelay } from './connection';
-import { parseImage, type ImageHeader, type ImageKind } from './protocol';
+import { parseImage, type ImageKind } from './protocol';
 import type { HandlerMessage } from './handler';
 
 export const HANDLER_PERIOD_MS = 20;
@@ -31,13 +31,12 @@ export type ToWorker =
   | { op: 'send'; text: string }
   | { op: 'handler'; msg: HandlerMessage }
   | { op: 'stream'; on: boolean }
-  | { op: 'style'; style: OverlayStyle }
   | { op: 'ack'; kind: ImageKind };
 
 export type FromWorker =
   | { op: 'state'; state: 'connecting' | 'open' | 'closed'; detail: string }
   | { op: 'text'; text: string }
-  | { op: 'image'; header: ImageHeader; rgba: ArrayBuffer }
+  | { op: 'raw'; kind: ImageKind; buf: ArrayBuffer }
   | { op: 'error'; message: string }
   | { op: 'stats'; received: number; dropped: number; buffered: number };
 
@@ -86,10 +85,8 @@ function sendText(text: string): boolean {
 }
 
 // ------------------------------------------------------------------ images
-let style: OverlayStyle = { lo: -0.02, hi: 0.02, opacity: 0.5 };
 const KINDS: readonly ImageKind[] = ['bmode_fan', 'strain_fan', 'strain_map'];
 const raw = new Map<ImageKind, ArrayBuffer>(); // newest undecoded
-const lastStrain = new Map<ImageKind, ArrayBuffer>(); // for re-colouring on a style change
 const pageHas = new Map<ImageKind, boolean>(KINDS.map((k) => [k, false])); // posted, not yet acknowledged
 let received = 0, dropped = 0;
 let scheduled = false;
@@ -105,7 +102,6 @@ function onImage(buf: ArrayBuffer): void {
   }
   if (raw.has(kind)) dropped++;
   raw.set(kind, buf);
-  if (kind !== 'bmode_fan') lastStrain.set(kind, buf);
   schedule();
 }
 
@@ -114,22 +110,18 @@ function schedule(): void {
   scheduled = true;
   setTimeout(() => {
     scheduled = false;
-    decodeReady();
-  }, 0); // after the socket's pending messages: a burst decodes only its newest
+    forwardReady();
+  }, 0); // after the socket's pending messages: a burst forwards only its newest
 }
 
-function decodeReady(): void {
+function forwardReady(): void {
   for (const kind of KINDS) {
     if (pageHas.get(kind)) continue; // the page has not drawn the last one yet
     const buf = raw.get(kind);
     if (!buf) continue;
     raw.delete(kind);
-    const { header, pixels } = parseImage(buf);
-    const rgba = new Uint8ClampedArray(pixels.length * 4);
-    if (kind === 'bmode_fan') greyToRgba(pixels, rgba);
-    else colourise(pixels, buildLut(header.strain_min!, header.strain_max!, style), rgba);
     pageHas.set(kind, true);
-    post({ op: 'image', header, rgba: rgba.buffer }, [rgba.buffer]);
+    post({ op: 'raw', kind, buf }, [buf]);
   }
 }
 
@@ -168,11 +160,6 @@ self.onmessage = (ev: MessageEvent<ToWorker>) => {
         streamTimer = null;
         if (handler) sendText(JSON.stringify({ ...handler, deadman: false }));
       }
-      break;
-    case 'style':
-      style = m.style;
-      for (const [k, b] of lastStrain) if (!raw.has(k)) raw.set(k, b);
-      schedule();
       break;
     case 'ack':
       pageHas.set(m.kind, false);
