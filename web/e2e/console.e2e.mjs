@@ -13,7 +13,7 @@
 // watches telemetry as a viewer. Exits non-zero with the failing step on any
 // failure; the server and the browser are ended in every case.
 import { spawn } from 'node:child_process';
-import { mkdtempSync, mkdirSync, rmSync, existsSync } from 'node:fs';
+import { mkdtempSync, mkdirSync, rmSync, existsSync, readdirSync, readFileSync } from 'node:fs';
 import { createServer } from 'node:net';
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
@@ -156,6 +156,8 @@ async function main() {
   await waitFor(() => hello && tel, 'hello and telemetry on the viewer socket');
   ok(`viewer ${hello.client_id} sees telemetry (mode ${tel.mode})`);
 
+  await sleep(1500); // the control tick's statistics with only this (light) viewer connected
+  const tickBefore = { ...tel.tick_us };
   step('page loads');
   userDir = mkdtempSync(join(tmpdir(), 'palpa-e2e-chromium-'));
   // a fresh profile (playwright passes it as --user-data-dir)
@@ -212,6 +214,38 @@ async function main() {
   await waitFor(async () => (await bmodeHash()).h !== h1.h, 'a different B-mode pixel hash', 10000, 200);
   ok('B-mode pixels change between two moments');
   await page.screenshot({ path: join(shots, '02-palpation.png') });
+
+  step('measure: frames and latency at the page, the server thread\'s CPU, the control tick');
+  {
+    // The server's network thread is named palpa-console (Linux /proc).
+    const taskCpu = () => {
+      if (useMock || !server?.pid) return null;
+      try {
+        for (const tid of readdirSync(`/proc/${server.pid}/task`)) {
+          if (readFileSync(`/proc/${server.pid}/task/${tid}/comm`, 'utf8').trim() !== 'palpa-console') continue;
+          const f = readFileSync(`/proc/${server.pid}/task/${tid}/stat`, 'utf8').split(') ')[1].split(' ');
+          return (Number(f[11]) + Number(f[12])) / 100; // utime + stime, clock ticks (USER_HZ 100) → s
+        }
+      } catch { /* not Linux */ }
+      return null;
+    };
+    const fpsS = [], lat = [], tick = [];
+    const cpu0 = taskCpu(), t0 = Date.now();
+    for (let i = 0; i < 10; i++) {
+      await sleep(500);
+      fpsS.push(await page.evaluate(() => window.__palpa.fps()));
+      lat.push(await page.evaluate(() => window.__palpa.latency()));
+      tick.push(tel.tick_us);
+    }
+    const cpu1 = taskCpu(), wall = (Date.now() - t0) / 1000;
+    const med = (a) => { const b = a.filter(Number.isFinite).sort((x, y) => x - y); return b.length ? b[b.length >> 1] : NaN; };
+    console.log(`e2e: measured over ${wall.toFixed(1)} s with 2 viewers (the page, this test): page draws ${med(fpsS).toFixed(1)} B-mode frames/s ` +
+      `(server RF rate ${tel.frame_rate_hz.toFixed(1)} Hz), RF frame -> display latency median ${(1000 * med(lat)).toFixed(0)} ms, ` +
+      `server thread CPU ${cpu0 === null ? 'n/a' : ((100 * (cpu1 - cpu0)) / wall).toFixed(1) + ' %'} of a core, ` +
+      `control tick median ${med(tick.map((t) => t.median)).toFixed(1)} us, p99 ${med(tick.map((t) => t.p99)).toFixed(1)} us ` +
+      `(before the page connected: median ${tickBefore.median.toFixed(1)} us, p99 ${tickBefore.p99.toFixed(1)} us)`);
+    ok('measured');
+  }
 
   step('Teleoperation');
   await waitFor(() => page.isEnabled('#btn-teleop'), 'Teleoperation enabled');

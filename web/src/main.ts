@@ -109,6 +109,8 @@ const handler = new VirtualHandler({ translation_m: 0.05, rotation_rad: 0.5 });
   forcePoints: () => forcePlot.points,
   hapticPoints: () => hapticPlot.points,
   framesDrawn: () => fps.total,
+  fps: () => fps.value,
+  latency: () => fps.latency,
   imagesReceived: () => netStats.received,
   imagesDropped: () => netStats.dropped,
   mode: () => tel?.mode ?? null,
@@ -608,6 +610,7 @@ function blit(canvasId: string, img: DecodedImage): void {
 }
 
 let lastPlot = 0;
+let last3d = 0;
 function frame(now: number): void {
   const take = (k: ImageKind2): DecodedImage | null => {
     const v = ready.get(k) ?? null;
@@ -648,7 +651,12 @@ function frame(now: number): void {
   }
   if (statusDirty) renderStatus();
   drawRoi();
-  robotView?.render();
+  if (now - last3d > 66) {
+    // 15 Hz is plenty for an arm moving a few cm/s, and software WebGL (no
+    // GPU) at 60 Hz would take the CPU the handler stream needs.
+    last3d = now;
+    robotView?.render();
+  }
   requestAnimationFrame(frame);
 }
 requestAnimationFrame(frame);
