@@ -40,7 +40,8 @@ export function fromXyzRpy(xyz: readonly number[], rpy: readonly number[]): Mat4
 
 /** Rotation of `angle` about the unit axis (Rodrigues). */
 export function fromAxisAngle(axis: readonly number[], angle: number): Mat4 {
-  const n = Math.hypot(axis[0] ?? 0, axis[1] ?? 0, axis[2] ?? 0) || 1;
+  const n = Math.hypot(axis[0] ?? 0, axis[1] ?? 0, axis[2] ?? 0);
+  if (!(n > 0)) return identity(); // no axis: no rotation (not cos(angle)·I)
   const x = (axis[0] ?? 0) / n, y = (axis[1] ?? 0) / n, z = (axis[2] ?? 0) / n;
   const c = Math.cos(angle), s = Math.sin(angle), t = 1 - c;
   const m = identity();

@@ -58,6 +58,10 @@ export class Throttle<T> {
   push(v: T): void {
     const t = this.now();
     if (t - this.last >= this.intervalMs) {
+      // A timer still armed here fired late (busy page); left armed it would
+      // send the next value less than intervalMs after this one.
+      if (this.timer !== null) clearTimeout(this.timer);
+      this.timer = null;
       this.last = t;
       this.pending = null;
       this.send(v);

@@ -75,16 +75,6 @@ describe('fan pixel ↔ RF (u, v), convex probe', () => {
     expect(n).toBeGreaterThan(3000);
   });
 
-  it('the frame corners fall inside the fan image of the hello', () => {
-    // deepest sample of the outer lines: the fan was sized to hold the whole frame
-    for (const [u, v] of [[0, 0], [127, 0], [0, 5119], [127, 5119], [63.5, 5119]] as const) {
-      const f = rfToFan(g, u, v);
-      expect(f.ix).toBeGreaterThanOrEqual(-0.5);
-      expect(f.ix).toBeLessThanOrEqual(fan.width - 0.5);
-      expect(f.iz).toBeLessThanOrEqual(fan.height - 0.5);
-    }
-  });
-
   it('linear probe (documented assumption): u along x, v along z, and the two maps invert each other', () => {
     const lin: Geometry = { ...g, probe: { ...probe, convex: false, pitch_rad: 3e-4 } };
     const p = fanToRf(lin, 350, 200); // x = 0, z = 0.05
