@@ -65,6 +65,7 @@ async function waitFor(pred, what, timeout = stepTimeout, every = 50) {
       last = await pred();
       if (last) return last;
     } catch (e) {
+      if (e instanceof StepFailure) throw e; // a definite failure (e.g. the server exited): no point waiting
       last = e;
     }
     await sleep(every);
