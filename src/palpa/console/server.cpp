@@ -168,8 +168,9 @@ public:
 
   void run(http::request<http::string_body> req) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
-    ws_.read_message_max(64 * 1024);
-    ws_.async_accept(req, [self = shared_from_this()](error_code ec) {
+    ws_.read_message_max(std::size_t{64} * 1024);
+    upgrade_ = std::move(req); // kept alive for the asynchronous handshake
+    ws_.async_accept(upgrade_, [self = shared_from_this()](error_code ec) {
       if (!ec) {
         self->srv_.add(self);
         self->do_read();
@@ -261,6 +262,7 @@ private:
 
   websocket::stream<beast::tcp_stream> ws_;
   beast::flat_buffer buffer_;
+  http::request<http::string_body> upgrade_;
   Server::Impl& srv_;
   int id_;
   std::deque<std::string> replies_;

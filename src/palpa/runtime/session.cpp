@@ -1207,10 +1207,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       for (int i = 0; i < c.n_joints; ++i) {
         c.q[static_cast<std::size_t>(i)] = rs.q(i);
       }
-      for (int r = 0; r < 4; ++r) {
-        for (int k = 0; k < 4; ++k) {
-          c.br_M_cp[static_cast<std::size_t>(4 * r + k)] = rs.br_M_cp(r, k);
-        }
+      for (std::size_t e = 0; e < c.br_M_cp.size(); ++e) { // row-major
+        c.br_M_cp[e] = rs.br_M_cp(static_cast<Eigen::Index>(e / 4), static_cast<Eigen::Index>(e % 4));
       }
       c.recording = recording;
       c.deadman = console_handler.deadman();
