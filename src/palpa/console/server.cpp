@@ -1,6 +1,7 @@
 #include "palpa/console/server.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <deque>
@@ -43,33 +44,24 @@ void apply_params(const std::array<std::optional<double>, kParamCount>& p, contr
 namespace {
 
 std::string content_type(const std::filesystem::path& p) {
+  static constexpr std::array<std::pair<const char*, const char*>, 12> kTypes = {
+      {{".html", "text/html; charset=utf-8"},
+       {".js", "text/javascript; charset=utf-8"},
+       {".mjs", "text/javascript; charset=utf-8"},
+       {".css", "text/css; charset=utf-8"},
+       {".json", "application/json"},
+       {".map", "application/json"},
+       {".svg", "image/svg+xml"},
+       {".png", "image/png"},
+       {".ico", "image/x-icon"},
+       {".urdf", "application/xml"},
+       {".xml", "application/xml"},
+       {".wasm", "application/wasm"}}};
   const std::string e = p.extension().string();
-  if (e == ".html") {
-    return "text/html; charset=utf-8";
-  }
-  if (e == ".js" || e == ".mjs") {
-    return "text/javascript; charset=utf-8";
-  }
-  if (e == ".css") {
-    return "text/css; charset=utf-8";
-  }
-  if (e == ".json" || e == ".map") {
-    return "application/json";
-  }
-  if (e == ".svg") {
-    return "image/svg+xml";
-  }
-  if (e == ".png") {
-    return "image/png";
-  }
-  if (e == ".ico") {
-    return "image/x-icon";
-  }
-  if (e == ".urdf" || e == ".xml") {
-    return "application/xml";
-  }
-  if (e == ".wasm") {
-    return "application/wasm";
+  for (const auto& [ext, type] : kTypes) {
+    if (e == ext) {
+      return type;
+    }
   }
   return "application/octet-stream";
 }

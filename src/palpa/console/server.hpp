@@ -36,6 +36,9 @@ struct ServerOptions {
   double image_rate_hz = 20.0; ///< images to viewers at most this often (the newest set each time)
 };
 
+/// Replaces the given parameters in `c` (the server checks, the session applies).
+void apply_params(const std::array<std::optional<double>, kParamCount>& p, control::ControllerParams& c);
+
 class Server {
 public:
   /// Binds and listens (throws std::runtime_error naming the address and
@@ -61,9 +64,4 @@ private:
   std::unique_ptr<Impl> impl_;
 };
 
-} // namespace palpa::console
-
-namespace palpa::console {
-/// Replaces the given parameters in `c` (the server checks, the session applies).
-void apply_params(const std::array<std::optional<double>, kParamCount>& p, control::ControllerParams& c);
 } // namespace palpa::console

@@ -44,7 +44,6 @@ using WallClock = std::chrono::steady_clock;
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kInf = std::numeric_limits<double>::infinity();
 
 Eigen::Isometry3d to_iso(const Matrix4& M) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -166,8 +165,8 @@ public:
     out.button[0] = out.button[1] = false;
     return now_s - stamp_s_ > 0.1 ? hw::Status::stale : hw::Status::ok;
   }
-  [[nodiscard]] hw::Status write_force(double /*now_s*/, double fz_N) noexcept override {
-    fz_N_ = fz_N;
+  /// The rendered force has no device to go to: the console shows it from telemetry.
+  [[nodiscard]] hw::Status write_force(double /*now_s*/, double /*fz_N*/) noexcept override {
     return hw::Status::ok;
   }
   [[nodiscard]] bool deadman() const noexcept { return deadman_; }
@@ -175,7 +174,6 @@ public:
 private:
   double stamp_s_ = -1e9;
   bool deadman_ = false;
-  double fz_N_ = 0.0;
   Matrix4 b_M_h_ = ScriptedOperator::b_M_h_rest();
 };
 
@@ -795,14 +793,10 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     long reaction_tick = -1;
     const char* reaction = "";
     double peak_f_true_N = 0.0;
-    double peak_f_meas_N = -kInf;
   };
   std::vector<FaultReaction> reactions(faults.entries().size());
   const auto supervisor_state = [](const SupervisorOutput& o) {
-    return o.safe_stop      ? to_string(o.fault)
-           : o.haptic_lost  ? "haptic_lost"
-           : o.fade_haptics ? "haptics_faded"
-                            : "";
+    return o.safe_stop ? to_string(o.fault) : degraded_name(o);
   };
   double last_progress = -1e9; // a first line at t = 0
   bool recording = true;
@@ -1115,7 +1109,6 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     }
     for (auto& r : reactions) {
       if (r.start_tick >= 0) {
-        r.peak_f_meas_N = std::max(r.peak_f_meas_N, std::isfinite(f_meas) ? f_meas : -kInf);
         if (r.reaction_tick < 0 && *supervisor_state(so) != '\0') {
           r.reaction_tick = tick;
           r.reaction = supervisor_state(so);
@@ -1172,7 +1165,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       row.f_true = f_true;
       row.k_est = K;
       row.fault = so.safe_stop ? to_string(so.fault) : "";
-      row.degraded = so.haptic_lost ? "haptic_lost" : so.fade_haptics ? "haptics_faded" : "";
+      row.degraded = degraded_name(so);
       row.injected = injected;
       row.overruns = so.total_overruns;
       row.indentation_m = so.indentation_m;

@@ -28,6 +28,13 @@ const char* to_string(Fault f) noexcept {
   return "unknown";
 }
 
+const char* degraded_name(const SupervisorOutput& o) noexcept {
+  if (o.haptic_lost) {
+    return "haptic_lost";
+  }
+  return o.fade_haptics ? "haptics_faded" : "";
+}
+
 void SupervisorParams::validate() const {
   const ParamCheck require("supervisor");
   const auto positive = [&](const char* key, double v) {

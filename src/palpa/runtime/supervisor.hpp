@@ -107,6 +107,10 @@ struct SupervisorOutput {
   long total_overruns = 0;
 };
 
+/// The latched degraded state's name (telemetry `degraded`): "haptic_lost",
+/// "haptics_faded" or "" (static strings).
+[[nodiscard]] const char* degraded_name(const SupervisorOutput& o) noexcept;
+
 class Supervisor final {
 public:
   explicit Supervisor(const SupervisorParams& p);
