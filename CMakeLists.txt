@@ -30,6 +30,17 @@ if(PALPA_FUZZ)
   endif()
 endif()
 
+# ccache (Debian package) when present: a rebuild of an unchanged translation
+# unit, in this tree or another clone or worktree of it, costs a cache look-up.
+# CCACHE_BASEDIR makes the paths relative, so clones in other folders share
+# the cache.
+option(PALPA_CCACHE "Compile through ccache when it is installed" ON)
+find_program(PALPA_CCACHE_PROGRAM ccache)
+if(PALPA_CCACHE AND PALPA_CCACHE_PROGRAM AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${PROJECT_SOURCE_DIR}
+    ${PALPA_CCACHE_PROGRAM})
+endif()
+
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(PalpaHelpers)
 
