@@ -27,7 +27,9 @@ esac
 build="${PALPA_BUILD_DIR:-build}"
 [[ -f "$build/compile_commands.json" ]] || { echo "lint: run scripts/setup.sh first ($build/compile_commands.json missing)" >&2; exit 1; }
 mapfile -t sources < <(git ls-files 'src/*.cpp' 'apps/*.cpp')
-# Parallel driver shipped with clang-tidy; any finding fails the check.
-run-clang-tidy -p "$build" -j "$(nproc)" -quiet -extra-arg=-Wno-unknown-warning-option "${sources[@]}" \
-  > /tmp/palpa-tidy.log 2>&1 || { grep -E "warning:|error:" /tmp/palpa-tidy.log >&2; echo "lint: clang-tidy found problems" >&2; exit 1; }
+# clang-tidy on every unit, except those whose preprocessed text (the unit and
+# every header it includes), .clang-tidy and clang-tidy version are those of
+# an earlier clean check (scripts/tidy_cached.py says why that is sound); any
+# finding fails the check.
+python3 scripts/tidy_cached.py "$build" "${sources[@]}" || { echo "lint: clang-tidy found problems" >&2; exit 1; }
 echo "lint: clang-tidy ok (${#sources[@]} files)"
