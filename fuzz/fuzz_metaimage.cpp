@@ -8,10 +8,13 @@
 //   (it starts with "MetaImage <path in the scratch folder>");
 // - an image that reads is consistent (data size = lines x samples) and writes
 //   back with io::write, and re-reads to the same image (the header documents
-//   that the writer never produces a file the reader rejects, losslessly).
+//   that the writer never produces a file the reader rejects, losslessly);
+// - an RF_2D image is written in UsTK's layout: the data file is the scan
+//   lines one after the other, little-endian (metaimage.hpp, table).
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <type_traits>
 
 #include "fuzz_support.hpp"
 #include "palpa/io/metaimage.hpp"
@@ -60,6 +63,19 @@ void read_and_round_trip(const fs::path& dir, const fs::path& mhd, Read read) {
     io::write(copy, img);
   } catch (const io::MetaImageError& e) {
     fuzz::finding(kName, std::string("an image the reader accepted cannot be written: ") + e.what());
+  }
+  if constexpr (std::is_same_v<Image, io::RfFrame>) {
+    // RF_2D on disk is the line-contiguous memory buffer, little-endian (UsTK's layout).
+    const std::string raw = fuzz::read_file(dir / "copy.raw");
+    bool same_bytes = raw.size() == img.data.size() * sizeof(std::int16_t);
+    for (std::size_t k = 0; same_bytes && k < img.data.size(); ++k) {
+      const auto x = static_cast<std::uint16_t>(img.data[k]);
+      same_bytes = static_cast<unsigned char>(raw[2 * k]) == (x & 0xffu) &&
+                   static_cast<unsigned char>(raw[2 * k + 1]) == (x >> 8);
+    }
+    if (!same_bytes) {
+      fuzz::finding(kName, "the RF_2D data file is not the scan lines one after the other (UsTK layout)");
+    }
   }
   Image back;
   try {

@@ -16,6 +16,7 @@
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -82,6 +83,12 @@ inline void write_file(const std::filesystem::path& file, std::string_view bytes
   if (!out) {
     finding("fuzz_support", "cannot write the scratch file " + file.string());
   }
+}
+
+/// The bytes of `file` (empty if it cannot be read).
+inline std::string read_file(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
 /// The input split at its first NUL byte: (before, after); `after` is empty

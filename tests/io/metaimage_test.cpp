@@ -2,9 +2,10 @@
 //
 // Oracles: exact equality after a round trip (the writer prints reals in
 // their shortest round-trip form, so no tolerance is needed); hand-computed
-// byte layouts of the .raw file; a header written by hand the way UsTK's
-// usMetaHeaderParser writes RF_2D images; and, for every rejection rule, a
-// file that breaks exactly that rule.
+// byte layouts of the .raw file; the RF_2D file UsTK itself wrote
+// (tests/fixtures/ustk/: palpa must read it and reproduce its .raw bytes); a
+// header written by hand the way UsTK's usMetaHeaderParser writes RF_2D
+// images; and, for every rejection rule, a file that breaks exactly that rule.
 
 #include "palpa/io/metaimage.hpp"
 
@@ -274,6 +275,7 @@ TEST_F(MetaImage, WrittenHeaderHasUstkKeysInOrderAndRelativeDataFile) {
                                           "ElementByteOrderMSB = False\n",
                                           "ElementDataFile = frame.raw\n",
                                           "UltrasoundImageType = RF_2D\n",
+                                          "PalpaDataOrder = SampleFastest\n",
                                           "IsTransducerConvex = 1\n",
                                           "TransducerRadius = 0.0398\n",
                                           "ScanLinePitch = 0.01068\n",
@@ -294,9 +296,15 @@ TEST_F(MetaImage, WrittenHeaderHasUstkKeysInOrderAndRelativeDataFile) {
   EXPECT_FALSE(fs::exists(path("frame.mhd.tmp")));
 }
 
-// ---------------------------------------------------------- transposition
+// ------------------------------------------------------------ data layouts
+// RF_2D: each scan line contiguous on disk (UsTK); PALPA_MAP_2D: MetaIO order.
 
-TEST_F(MetaImage, WriterPutsLineIndexFastestOnDisk) {
+/// Reads the little-endian int16 at element `k` of `raw`.
+std::int16_t le16_at(const std::vector<unsigned char>& raw, std::size_t k) {
+  return static_cast<std::int16_t>(raw[2 * k] | (raw[2 * k + 1] << 8));
+}
+
+TEST_F(MetaImage, RfWriterPutsSampleIndexFastestOnDisk) {
   constexpr int lines = 3;
   constexpr int samples = 5;
   RfFrame f(convex_probe(), lines, samples);
@@ -308,22 +316,24 @@ TEST_F(MetaImage, WriterPutsLineIndexFastestOnDisk) {
   write(path("t.mhd"), f);
   const auto raw = read_bytes(path("t.raw"));
   ASSERT_EQ(raw.size(), std::size_t{lines * samples * 2});
-  for (int v = 0; v < samples; ++v) {
-    for (int u = 0; u < lines; ++u) {
-      const std::size_t k = static_cast<std::size_t>(u + v * lines) * 2;        // MetaImage order
-      const auto value = static_cast<std::int16_t>(raw[k] | (raw[k + 1] << 8)); // little-endian
-      EXPECT_EQ(value, -1000 * u - v - 300) << "u=" << u << " v=" << v;
+  for (int u = 0; u < lines; ++u) {
+    for (int v = 0; v < samples; ++v) {
+      const auto k = static_cast<std::size_t>(u * samples + v); // UsTK order: line u contiguous
+      EXPECT_EQ(le16_at(raw, k), -1000 * u - v - 300) << "u=" << u << " v=" << v;
     }
   }
+  const std::string h = read_text(path("t.mhd"));
+  EXPECT_NE(h.find("PalpaDataOrder = SampleFastest\n"), std::string::npos) << h;
+  EXPECT_NE(h.find("sample index varies fastest"), std::string::npos) << h;
 }
 
-TEST_F(MetaImage, ReaderMapsDiskLineFastestToLineContiguousMemory) {
+TEST_F(MetaImage, RfReaderTakesEachScanLineContiguousFromDisk) {
   constexpr int lines = 4;
   constexpr int samples = 3;
   std::vector<std::int16_t> disk(lines * samples);
-  for (int v = 0; v < samples; ++v) {
-    for (int u = 0; u < lines; ++u) {
-      disk[static_cast<std::size_t>(u + v * lines)] = static_cast<std::int16_t>(100 * u + v);
+  for (int u = 0; u < lines; ++u) {
+    for (int v = 0; v < samples; ++v) {
+      disk[static_cast<std::size_t>(u * samples + v)] = static_cast<std::int16_t>(100 * u + v);
     }
   }
   rf_case([](std::string& h) { set_line(h, "DimSize", "DimSize = 4 3"); });
@@ -334,9 +344,144 @@ TEST_F(MetaImage, ReaderMapsDiskLineFastestToLineContiguousMemory) {
   for (int u = 0; u < lines; ++u) {
     for (int v = 0; v < samples; ++v) {
       EXPECT_EQ(f.at(u, v), 100 * u + v) << "u=" << u << " v=" << v;
-      EXPECT_EQ(f.data[static_cast<std::size_t>(u * samples + v)], 100 * u + v);
     }
   }
+  EXPECT_EQ(parse_header(path("case.mhd")).order, DataOrder::sample_fastest);
+}
+
+TEST_F(MetaImage, MapWriterPutsLineIndexFastestOnDiskAndSaysSo) {
+  constexpr int lines = 3;
+  constexpr int samples = 4;
+  FloatMap m(convex_probe(), lines, samples);
+  for (int u = 0; u < lines; ++u) {
+    for (int v = 0; v < samples; ++v) {
+      m.at(u, v) = static_cast<float>(10 * u + v) + 0.5f;
+    }
+  }
+  write(path("m.mhd"), m);
+  const auto raw = read_bytes(path("m.raw"));
+  ASSERT_EQ(raw.size(), std::size_t{lines * samples * 4});
+  for (int v = 0; v < samples; ++v) {
+    for (int u = 0; u < lines; ++u) {
+      const auto k = static_cast<std::size_t>(u + v * lines) * 4; // MetaIO order
+      std::uint32_t b = 0;
+      for (int i = 3; i >= 0; --i) {
+        b = (b << 8) | raw[k + static_cast<std::size_t>(i)];
+      }
+      EXPECT_EQ(std::bit_cast<float>(b), static_cast<float>(10 * u + v) + 0.5f) << "u=" << u << " v=" << v;
+    }
+  }
+  const std::string h = read_text(path("m.mhd"));
+  EXPECT_NE(h.find("PalpaDataOrder = LineFastest\n"), std::string::npos) << h;
+  EXPECT_NE(h.find("scan-line index varies fastest"), std::string::npos) << h;
+  // The order comment comes before ElementDataFile, where MetaIO readers still parse.
+  EXPECT_LT(h.find("scan-line index varies fastest"), h.find("ElementDataFile"));
+  EXPECT_EQ(parse_header(path("m.mhd")).order, DataOrder::line_fastest);
+}
+
+TEST_F(MetaImage, MapReaderTakesLineIndexFastestFromDisk) {
+  rf_case([](std::string& h) { set_line(h, "DimSize", "DimSize = 3 2"); }, "MET_FLOAT", "PALPA_MAP_2D");
+  std::vector<unsigned char> raw;
+  for (int k = 0; k < 6; ++k) { // disk element k = (u k % 3, v k / 3)
+    const auto b = std::bit_cast<std::uint32_t>(static_cast<float>(100 * (k % 3) + k / 3));
+    for (int i = 0; i < 4; ++i) {
+      raw.push_back(static_cast<unsigned char>((b >> (8 * i)) & 0xff));
+    }
+  }
+  write_bytes(path("case.raw"), raw);
+  const FloatMap m = read_float_map(path("case.mhd"));
+  for (int u = 0; u < 3; ++u) {
+    for (int v = 0; v < 2; ++v) {
+      EXPECT_EQ(m.at(u, v), static_cast<float>(100 * u + v)) << "u=" << u << " v=" << v;
+    }
+  }
+}
+
+TEST_F(MetaImage, DataOrderKeyMustMatchTheImageType) {
+  // Accepted: the key naming the type's own order, in either type.
+  const auto rf = rf_case([](std::string& h) { h += "PalpaDataOrder = SampleFastest\n"; });
+  EXPECT_EQ(read_rf(rf).lines, 2);
+  const auto map =
+      rf_case([](std::string& h) { h += "PalpaDataOrder = LineFastest\n"; }, "MET_FLOAT", "PALPA_MAP_2D");
+  EXPECT_EQ(read_float_map(map).lines, 2);
+  // Rejected: the other order (a transposed file), an unknown value, a key on an unknown type.
+  const auto rf_bad = rf_case([](std::string& h) { h += "PalpaDataOrder = LineFastest\n"; });
+  expect_error([&] { (void)read_rf(rf_bad); }, {rf_bad.string(), "'PalpaDataOrder' = 'LineFastest'",
+                                                "SampleFastest for UltrasoundImageType = RF_2D"});
+  const auto map_bad =
+      rf_case([](std::string& h) { h += "PalpaDataOrder = SampleFastest\n"; }, "MET_FLOAT", "PALPA_MAP_2D");
+  expect_error(
+      [&] { (void)read_float_map(map_bad); },
+      {map_bad.string(), "'PalpaDataOrder' = 'SampleFastest'", "LineFastest for UltrasoundImageType"});
+  const auto odd = rf_case([](std::string& h) { h += "PalpaDataOrder = ColumnMajor\n"; });
+  expect_error([&] { (void)read_rf(odd); },
+               {odd.string(), "'PalpaDataOrder' = 'ColumnMajor'", "SampleFastest or LineFastest"});
+  const auto other =
+      rf_case([](std::string& h) { h += "PalpaDataOrder = LineFastest\n"; }, "MET_SHORT", "PRESCAN_2D");
+  expect_error([&] { (void)parse_header(other); }, {other.string(), "'PalpaDataOrder'", "PRESCAN_2D"});
+}
+
+// ------------------------------------------------ the fixture UsTK wrote
+
+/// tests/fixtures/ustk/: written by UsTK's usImageIo::write (README there).
+fs::path ustk_fixture_dir() {
+  return fs::path(PALPA_SOURCE_DIR) / "tests" / "fixtures" / "ustk";
+}
+
+ProbeGeometry ustk_fixture_geometry() {
+  ProbeGeometry g;
+  g.convex = true;
+  g.transducer_radius_m = 0.0398;
+  g.scan_line_pitch = 0.01068;
+  g.transmit_frequency_hz = 4.5e6;
+  g.sampling_frequency_hz = 40e6;
+  g.axial_resolution_m = 1.925e-5;
+  return g;
+}
+
+TEST_F(MetaImage, ReadsTheRfFileUstkWrote) {
+  const RfFrame f = read_rf(ustk_fixture_dir() / "ustk_rf2d_8x64.mhd");
+  ASSERT_EQ(f.lines, 8);
+  ASSERT_EQ(f.samples, 64);
+  EXPECT_EQ(f.geometry, ustk_fixture_geometry());
+  EXPECT_EQ(f.timestamp_s, 0.0); // UsTK leaves Timestamp empty
+  int wrong = 0;
+  for (int l = 0; l < f.lines; ++l) {
+    for (int n = 0; n < f.samples; ++n) {
+      wrong += f.at(l, n) == 100 * l + n ? 0 : 1;
+    }
+  }
+  EXPECT_EQ(wrong, 0) << "value at (l, n) must be 100 l + n";
+  EXPECT_EQ(f.at(1, 0), 100);
+  EXPECT_EQ(f.at(7, 63), 763);
+}
+
+TEST_F(MetaImage, WritesTheRfBytesUstkWrote) {
+  RfFrame f(ustk_fixture_geometry(), 8, 64);
+  for (int l = 0; l < f.lines; ++l) {
+    for (int n = 0; n < f.samples; ++n) {
+      f.at(l, n) = static_cast<std::int16_t>(100 * l + n);
+    }
+  }
+  write(path("palpa_rf2d_8x64.mhd"), f);
+  const auto ours = read_bytes(path("palpa_rf2d_8x64.raw"));
+  const auto ustk = read_bytes(ustk_fixture_dir() / "ustk_rf2d_8x64.raw");
+  ASSERT_EQ(ustk.size(), std::size_t{8 * 64 * 2});
+  EXPECT_EQ(ours, ustk);
+  // And the image UsTK's file holds is the one palpa wrote.
+  expect_same_image(read_rf(ustk_fixture_dir() / "ustk_rf2d_8x64.mhd"), f);
+}
+
+TEST_F(MetaImage, UstkHeaderWithPalpaWrittenDataReadsTheSameImage) {
+  // A palpa-written .raw behind UsTK's own header: what UsTK's reader gets.
+  fs::copy_file(ustk_fixture_dir() / "ustk_rf2d_8x64.mhd", path("u.mhd"));
+  RfFrame f(ustk_fixture_geometry(), 8, 64);
+  for (std::size_t k = 0; k < f.data.size(); ++k) {
+    f.data[k] = static_cast<std::int16_t>(static_cast<int>(k * 37 % 4001) - 2000);
+  }
+  write(path("p.mhd"), f);
+  fs::copy_file(path("p.raw"), path("ustk_rf2d_8x64.raw"));
+  EXPECT_EQ(read_rf(path("u.mhd")).data, f.data);
 }
 
 // ------------------------------------------------------- UsTK compatibility
@@ -391,23 +536,23 @@ void check_ustk_frame(const RfFrame& f, double timestamp_s) {
   EXPECT_EQ(f.timestamp_s, timestamp_s);
   EXPECT_EQ(f.offset[0], 0.0);
   EXPECT_EQ(f.spacing[1], 1.0);
-  // disk (line fastest): 10 11 12 | 20 21 22  ->  at(u, v) = 10 * (v + 1) + u
+  // disk (each line contiguous, UsTK): 10 11 | 20 21 | 30 31  ->  at(u, v) = 10 * (u + 1) + v
   for (int u = 0; u < 3; ++u) {
     for (int v = 0; v < 2; ++v) {
-      EXPECT_EQ(f.at(u, v), 10 * (v + 1) + u);
+      EXPECT_EQ(f.at(u, v), 10 * (u + 1) + v);
     }
   }
 }
 
 TEST_F(MetaImage, ReadsHeaderWrittenTheWayUstkWritesIt) {
   write_text(path("ustk.mhd"), ustk_rf2d_header("\n", ""));
-  write_bytes(path("ustk.raw"), le16({10, 11, 12, 20, 21, 22}));
+  write_bytes(path("ustk.raw"), le16({10, 11, 20, 21, 30, 31}));
   check_ustk_frame(read_rf(path("ustk.mhd")), 0.0);
 }
 
 TEST_F(MetaImage, ReadsUstkHeaderWithCrLfAndOneTimestamp) {
   write_text(path("ustk.mhd"), ustk_rf2d_header("\r\n", "1702459023123 "));
-  write_bytes(path("ustk.raw"), le16({10, 11, 12, 20, 21, 22}));
+  write_bytes(path("ustk.raw"), le16({10, 11, 20, 21, 30, 31}));
   check_ustk_frame(read_rf(path("ustk.mhd")), 1702459023.123);
 }
 
@@ -418,8 +563,9 @@ TEST_F(MetaImage, BigEndianRfIsSwapped) {
   write_bytes(path("case.raw"), {0x01, 0x02, 0xff, 0xfe, 0, 3, 0, 0, 0, 0, 0x80, 0x00});
   const RfFrame f = read_rf(path("case.mhd"));
   EXPECT_EQ(f.at(0, 0), 0x0102);
-  EXPECT_EQ(f.at(1, 0), static_cast<std::int16_t>(0xfffe)); // -2
-  EXPECT_EQ(f.at(0, 1), 3);
+  EXPECT_EQ(f.at(0, 1), static_cast<std::int16_t>(0xfffe)); // -2
+  EXPECT_EQ(f.at(0, 2), 3);
+  EXPECT_EQ(f.at(1, 0), 0);
   EXPECT_EQ(f.at(1, 2), std::numeric_limits<std::int16_t>::min());
 }
 
@@ -449,7 +595,8 @@ TEST_F(MetaImage, HeaderSizeSkipsLeadingBytes) {
   write_bytes(path("case.raw"), {9, 9, 9, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0, 6, 0});
   const RfFrame f = read_rf(path("case.mhd"));
   EXPECT_EQ(f.at(0, 0), 1);
-  EXPECT_EQ(f.at(1, 0), 2);
+  EXPECT_EQ(f.at(0, 1), 2);
+  EXPECT_EQ(f.at(1, 0), 4);
   EXPECT_EQ(f.at(1, 2), 6);
 }
 

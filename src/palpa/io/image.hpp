@@ -5,9 +5,10 @@
 ///
 /// Memory layout: each scan line is contiguous, `data[u * samples + v]` for
 /// scan line `u` (lateral index) and sample `v` (axial index). This is the
-/// order a scanner streams and the one line-wise estimators want. On disk a
-/// MetaImage with `DimSize = lines samples` stores the line index fastest;
-/// the reader and writer in metaimage.hpp transpose between the two.
+/// order a scanner streams and the one line-wise estimators want. On disk an
+/// RF_2D MetaImage holds the same order (UsTK's layout); a float map is
+/// stored in MetaIO order (line index fastest) and transposed by the reader
+/// and writer (metaimage.hpp, table of layouts).
 
 #include <cstddef>
 #include <cstdint>

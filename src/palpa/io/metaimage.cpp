@@ -452,10 +452,17 @@ PreScanImage<T> read_image(const fs::path& mhd, ElementType want_type, const cha
   const bool swap = h.msb != (std::endian::native == std::endian::big);
   const auto lines = static_cast<std::size_t>(h.lines);
   const auto samples = static_cast<std::size_t>(h.samples);
-  // Disk element (u + v * lines) -> memory element (u * samples + v).
-  for (std::size_t v = 0; v < samples; ++v) {
-    for (std::size_t u = 0; u < lines; ++u) {
-      img.data[u * samples + v] = load_element<T>(buf.data() + (v * lines + u) * sizeof(T), swap);
+  if (h.order == DataOrder::sample_fastest) {
+    // Disk element (u * samples + v) is memory element (u * samples + v).
+    for (std::size_t k = 0; k < count; ++k) {
+      img.data[k] = load_element<T>(buf.data() + k * sizeof(T), swap);
+    }
+  } else {
+    // Disk element (u + v * lines) -> memory element (u * samples + v).
+    for (std::size_t v = 0; v < samples; ++v) {
+      for (std::size_t u = 0; u < lines; ++u) {
+        img.data[u * samples + v] = load_element<T>(buf.data() + (v * lines + u) * sizeof(T), swap);
+      }
     }
   }
   if constexpr (std::is_same_v<T, float>) {
@@ -538,14 +545,23 @@ void write_image(const fs::path& mhd, const PreScanImage<T>& img, const char* ty
          pre + "data file name " + quote(raw_str) + ": expected no '%' and no leading or trailing blanks");
   }
 
-  // Data: little-endian, line index fastest (memory u * samples + v -> disk u + v * lines).
+  // Data: little-endian, in the image type's order (metaimage.hpp, table).
+  const DataOrder order = data_order_of(image_type);
   const bool swap = std::endian::native == std::endian::big;
   const auto lines = static_cast<std::size_t>(img.lines);
   const auto samples = static_cast<std::size_t>(img.samples);
   std::vector<unsigned char> buf(count * sizeof(T));
-  for (std::size_t v = 0; v < samples; ++v) {
-    for (std::size_t u = 0; u < lines; ++u) {
-      store_element<T>(buf.data() + (v * lines + u) * sizeof(T), img.data[u * samples + v], swap);
+  if (order == DataOrder::sample_fastest) {
+    // Memory u * samples + v -> disk u * samples + v (UsTK RF_2D: each line contiguous).
+    for (std::size_t k = 0; k < count; ++k) {
+      store_element<T>(buf.data() + k * sizeof(T), img.data[k], swap);
+    }
+  } else {
+    // Memory u * samples + v -> disk u + v * lines (MetaIO order).
+    for (std::size_t v = 0; v < samples; ++v) {
+      for (std::size_t u = 0; u < lines; ++u) {
+        store_element<T>(buf.data() + (v * lines + u) * sizeof(T), img.data[u * samples + v], swap);
+      }
     }
   }
 
@@ -561,10 +577,15 @@ void write_image(const fs::path& mhd, const PreScanImage<T>& img, const char* ty
   kv("Offset", format_real(img.offset[0]) + " " + format_real(img.offset[1]));
   kv("ElementType", type_name);
   kv("ElementByteOrderMSB", "False");
+  kv("Comment", order == DataOrder::sample_fastest
+                    ? "DimSize is lines samples, but the sample index varies fastest in the data file "
+                      "(each scan line contiguous, as UsTK writes RF_2D)."
+                    : "DimSize is lines samples; the scan-line index varies fastest in the data file "
+                      "(MetaIO order).");
   kv("ElementDataFile", raw_str);
-  kv("Comment", "DimSize is lines samples; the scan-line index varies fastest in the data file.");
   kv("Comment", "ElementSpacing and Offset are in source-RF pixels (line, sample).");
   kv("UltrasoundImageType", image_type);
+  kv("PalpaDataOrder", to_string(order));
   kv("Comment", "1 if the transducer is convex, 0 if linear.");
   kv("IsTransducerConvex", g.convex ? "1" : "0");
   kv("Comment", "Radius of the convex transducer (m); 0 for a linear probe.");
@@ -586,6 +607,14 @@ void write_image(const fs::path& mhd, const PreScanImage<T>& img, const char* ty
 }
 
 } // namespace
+
+DataOrder data_order_of(std::string_view image_type) noexcept {
+  return image_type == kRfImageType ? DataOrder::sample_fastest : DataOrder::line_fastest;
+}
+
+const char* to_string(DataOrder order) noexcept {
+  return order == DataOrder::sample_fastest ? "SampleFastest" : "LineFastest";
+}
 
 MetaHeader parse_header(const std::filesystem::path& mhd) {
   const KeyValues kv(mhd);
@@ -674,6 +703,24 @@ MetaHeader parse_header(const std::filesystem::path& mhd) {
 
   // Ultrasound keys.
   h.image_type = kv.need("UltrasoundImageType", std::string(kRfImageType) + " or " + kMapImageType).value;
+  h.order = data_order_of(h.image_type);
+  if (const Entry* e = kv.find("PalpaDataOrder")) {
+    const char* want = to_string(h.order);
+    if (e->value != to_string(DataOrder::sample_fastest) && e->value != to_string(DataOrder::line_fastest)) {
+      kv.bad("PalpaDataOrder", *e, "SampleFastest or LineFastest");
+    }
+    if (h.image_type != kRfImageType && h.image_type != kMapImageType) {
+      kv.bad("PalpaDataOrder", *e,
+             "no PalpaDataOrder for UltrasoundImageType = " + quote(h.image_type) + " (only " + kRfImageType +
+                 " and " + kMapImageType + " have one)");
+    }
+    if (e->value != want) {
+      kv.bad("PalpaDataOrder", *e,
+             std::string(want) + " for UltrasoundImageType = " + h.image_type +
+                 (h.order == DataOrder::sample_fastest ? " (UsTK layout: each scan line contiguous)"
+                                                       : " (MetaIO order: scan-line index fastest)"));
+    }
+  }
   ProbeGeometry& g = h.geometry;
   g.convex = bool_value(kv, "IsTransducerConvex", kv.need("IsTransducerConvex", "1 or 0"));
   // Range checks here quote the value as written; the writer applies the same

@@ -12,6 +12,29 @@
 /// either; ITK/MetaIO is not packaged in Debian as a small library, and UsTK is
 /// not packaged at all, so this parser is written by hand.
 ///
+/// Data layout on disk (issue 13). The order of the elements in the `.raw`
+/// file depends on the image type, and the header says which it is:
+///
+/// | UltrasoundImageType | DimSize       | fastest in the .raw | element (u, v) | PalpaDataOrder |
+/// |---------------------|---------------|---------------------|----------------|----------------|
+/// | RF_2D               | lines samples | sample v (UsTK)     | u * samples + v| SampleFastest  |
+/// | PALPA_MAP_2D        | lines samples | line u (MetaIO)     | u + v * lines  | LineFastest    |
+///
+/// RF_2D follows UsTK, not the MetaIO rule: UsTK's `usImageRF2D` is
+/// column-major (each scan line contiguous in memory) and `usImageIo::write`
+/// dumps that buffer, so although its header says `DimSize = lines samples`
+/// the *sample* index varies fastest in every RF_2D file UsTK writes or reads
+/// (tests/fixtures/ustk/, written by UsTK itself). palpa reads and writes
+/// RF_2D the same way, so UsTK and palpa exchange RF files unchanged; a plain
+/// MetaIO reader (ITK, 3D Slicer) sees a palpa or UsTK RF_2D file transposed.
+/// Float maps are palpa's own type and keep the MetaIO order (first DimSize
+/// index fastest) that ITK and 3D Slicer display correctly. palpa writes the
+/// order as `PalpaDataOrder` and in a `Comment`; the reader accepts a file
+/// without the key (UsTK writes none) and rejects one whose key contradicts
+/// its image type. In memory `PreScanImage` is line-contiguous,
+/// `data[u * samples + v]`: an RF_2D file is the memory buffer byte for byte
+/// (little-endian), a map is transposed on the way in and out.
+///
 /// What palpa writes, in UsTK's key order (`Key = value`, `\n` line ends):
 ///
 ///     ObjectType = Image
@@ -21,9 +44,11 @@
 ///     Offset = <offset[0]> <offset[1]>               (source-RF pixels; 0 0 for RF)
 ///     ElementType = MET_SHORT | MET_FLOAT
 ///     ElementByteOrderMSB = False
+///     Comment = <which index varies fastest in the data file>
 ///     ElementDataFile = <stem>.raw                   (relative, beside the header)
 ///     Comment = ...
 ///     UltrasoundImageType = RF_2D | PALPA_MAP_2D
+///     PalpaDataOrder = SampleFastest | LineFastest   (palpa extension, see the table)
 ///     IsTransducerConvex = 1 | 0                     (UsTK writes the bool as 1/0)
 ///     TransducerRadius = <m>
 ///     ScanLinePitch = <rad if convex, m if linear>
@@ -44,10 +69,7 @@
 /// see the image keys but not the ultrasound keys after it.
 ///
 /// Reals are written in the shortest form that reads back to the same double,
-/// so a write/read round trip is lossless. On disk the scan-line index varies
-/// fastest (`DimSize = lines samples`, MetaImage order); in memory
-/// `PreScanImage` is line-contiguous, `data[u * samples + v]`, so both
-/// directions transpose: disk element `u + v * lines` is memory `u * samples + v`.
+/// so a write/read round trip is lossless.
 ///
 /// Reading rules (each violation throws MetaImageError naming the file, the
 /// key or value, and what was expected):
@@ -65,7 +87,8 @@
 ///   `HeaderSize` (0), `ElementNumberOfChannels` (1), `BinaryData` (True),
 ///   `CompressedData` (False), `TransducerRadius` for a linear probe (0),
 ///   `Timestamp` (absent or empty: 0 s, because UsTK's own RF_2D writer leaves
-///   it empty), `PalpaTimestamp`, `PalpaFrameId` (0).
+///   it empty), `PalpaTimestamp`, `PalpaFrameId` (0), `PalpaDataOrder` (the
+///   image type's order, table above).
 /// - Contradictory or unsupported (rejected): `NDims` != 2 or != the number
 ///   of `DimSize` entries; `ElementSpacing`/`Offset` with a count != `NDims`;
 ///   `ElementType` other than the one requested (MET_SHORT for read_rf,
@@ -101,6 +124,7 @@
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 #include "palpa/io/image.hpp"
 
@@ -127,13 +151,28 @@ enum class NanPolicy {
 inline constexpr const char* kRfImageType = "RF_2D";         ///< UsTK's RF type
 inline constexpr const char* kMapImageType = "PALPA_MAP_2D"; ///< palpa extension for float maps
 
+/// Which index varies fastest in the data file (`PalpaDataOrder`; table in
+/// the file comment). Both keep `DimSize = lines samples`.
+enum class DataOrder {
+  sample_fastest, ///< each scan line contiguous: element (u, v) at u * samples + v (RF_2D, UsTK)
+  line_fastest,   ///< MetaIO order: element (u, v) at u + v * lines (PALPA_MAP_2D, ITK)
+};
+
+/// The order an image type is stored in: RF_2D sample_fastest, anything
+/// else (PALPA_MAP_2D) line_fastest.
+[[nodiscard]] DataOrder data_order_of(std::string_view image_type) noexcept;
+
+/// `PalpaDataOrder` spelling: "SampleFastest" or "LineFastest".
+[[nodiscard]] const char* to_string(DataOrder order) noexcept;
+
 /// A parsed and validated header (everything except the element type asked
 /// for and the data file's contents).
 struct MetaHeader {
-  std::filesystem::path mhd;       ///< the header file, as given
-  std::filesystem::path data_file; ///< resolved data file, inside mhd's folder
-  int lines = 0;                   ///< DimSize[0]: scan lines (fastest on disk)
-  int samples = 0;                 ///< DimSize[1]: samples per line
+  std::filesystem::path mhd;                   ///< the header file, as given
+  std::filesystem::path data_file;             ///< resolved data file, inside mhd's folder
+  int lines = 0;                               ///< DimSize[0]: scan lines
+  int samples = 0;                             ///< DimSize[1]: samples per line
+  DataOrder order = DataOrder::sample_fastest; ///< layout of the data file (from the image type)
   ElementType element_type = ElementType::met_short;
   bool msb = false;               ///< data stored big-endian
   std::int64_t header_size = 0;   ///< bytes skipped at the start of data_file; -1 = tail
@@ -158,12 +197,13 @@ struct MetaHeader {
 [[nodiscard]] FloatMap read_float_map(const std::filesystem::path& mhd, NanPolicy nan = NanPolicy::reject);
 
 /// Writes `frame` to `mhd` and `<stem>.raw` beside it (little-endian
-/// MET_SHORT). The image is validated with the reader's rules first, so the
-/// writer never produces a file read_rf rejects. Each file is written to a
-/// temporary name and renamed into place. Throws MetaImageError.
+/// MET_SHORT, each scan line contiguous as UsTK writes RF_2D). The image is validated with the reader's rules
+/// first, so the writer never produces a file read_rf rejects. Each file is written to a temporary name and
+/// renamed into place. Throws MetaImageError.
 void write(const std::filesystem::path& mhd, const RfFrame& frame);
 
-/// Writes `map` (MET_FLOAT, `UltrasoundImageType = PALPA_MAP_2D`). NaN
+/// Writes `map` (MET_FLOAT, `UltrasoundImageType = PALPA_MAP_2D`, MetaIO
+/// order: the scan-line index fastest). NaN
 /// elements are written (palpa's invalid marker, read back with
 /// NanPolicy::allow); ±Inf is rejected. Throws MetaImageError.
 void write(const std::filesystem::path& mhd, const FloatMap& map);
