@@ -108,11 +108,6 @@ constexpr double kOverlayFallbackStrain = 0.01;
 void write_overlay(const fs::path& png, const io::RfFrame& pre, const io::FloatMap& strain,
                    double mean_strain) {
   const elasto::BmodeParams bp;
-  if (pre.samples % bp.envelope_decimation != 0) {
-    throw std::runtime_error(
-        fmt::format("--png: {} samples per line is not a multiple of the envelope decimation {}", pre.samples,
-                    bp.envelope_decimation));
-  }
   elasto::BmodeWorkspace bws(bp, pre.geometry, pre.lines, pre.samples);
   (void)elasto::compute_bmode(bp, bws, pre);
   const elasto::ScanConvertParams sp;

@@ -1,10 +1,16 @@
 // `palpa elasto` as a user runs it: files in, strain MetaImage / PNG / JSON out,
 // and clear errors (non-zero exit) on inconsistent inputs.
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
 #include <limits>
 #include <numbers>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -12,6 +18,8 @@
 
 #include "cli_support.hpp"
 #include "palpa/elasto/estimator.hpp"
+#include "palpa/elasto/overlay.hpp"
+#include "palpa/elasto/scan_convert.hpp"
 #include "palpa/io/metaimage.hpp"
 #include "synthetic_rf.hpp"
 
@@ -120,6 +128,223 @@ TEST(ElastoCli, InclusionTruthGivesRatioAndCnrAndRoiMatchesFullRun) {
     }
   }
   EXPECT_EQ(mismatches, 0);
+}
+
+// ------------------------------------------------ frames as real scanners give them
+// (issue 13): sample counts that are a multiple of nothing, 64-512 scan lines,
+// linear or convex, 3-15 MHz transmit, 20-80 MHz sampling, through --png,
+// --roi and the JSON metrics. The frames come from the test generator
+// (synthetic_rf.hpp), not from palpa's simulator.
+
+struct OddFrame {
+  const char* name;
+  bool convex;
+  int lines;
+  int samples;
+  double pitch; // rad (convex) or m (linear)
+  double f0_hz;
+  double fs_hz;
+  double strain = 0.01; // uniform axial strain of the pair
+};
+
+io::ProbeGeometry geometry_of(const OddFrame& c) {
+  io::ProbeGeometry g;
+  g.convex = c.convex;
+  g.transducer_radius_m = c.convex ? 0.0398 : 0.0;
+  g.scan_line_pitch = c.pitch;
+  g.transmit_frequency_hz = c.f0_hz;
+  g.sampling_frequency_hz = c.fs_hz;
+  g.axial_resolution_m = 1540.0 / (2.0 * c.fs_hz);
+  return g;
+}
+
+test::SyntheticParams synthetic_for(const OddFrame& c, std::uint64_t seed) {
+  test::SyntheticParams sp;
+  sp.lines = c.lines;
+  sp.samples = c.samples;
+  sp.centre_frequency_hz = c.f0_hz;
+  sp.geometry = geometry_of(c);
+  sp.seed = seed;
+  return sp;
+}
+
+/// Width and height of a PNG from its IHDR chunk (bytes 16-23, big-endian).
+std::pair<int, int> png_size(const fs::path& png) {
+  std::ifstream in(png, std::ios::binary);
+  std::array<unsigned char, 24> b{};
+  in.read(reinterpret_cast<char*>(b.data()), b.size());
+  const auto be32 = [&](std::size_t i) {
+    return static_cast<int>((std::uint32_t{b[i]} << 24) | (std::uint32_t{b[i + 1]} << 16) |
+                            (std::uint32_t{b[i + 2]} << 8) | std::uint32_t{b[i + 3]});
+  };
+  return {be32(16), be32(20)};
+}
+
+class ElastoCliOddFrame : public ::testing::TestWithParam<OddFrame> {};
+
+TEST_P(ElastoCliOddFrame, PairWithPngAndRoi) {
+  const OddFrame& c = GetParam();
+  const TempDir dir(std::string("elasto-odd-") + c.name);
+  const auto sp = synthetic_for(c, 1300 + static_cast<std::uint64_t>(c.samples));
+  const double eps = c.strain;
+  const auto pair = test::make_pair(sp, test::uniform_strain(eps));
+  io::write(dir.path() / "pre.mhd", pair.pre);
+  io::write(dir.path() / "post.mhd", pair.post);
+  io::write(dir.path() / "truth.mhd", truth_map(sp.geometry, sp.lines, sp.samples, nullptr, eps));
+  const auto d = dir.path().string();
+  const std::string io_args = "elasto --pre " + d + "/pre.mhd --post " + d + "/post.mhd ";
+  const auto full = run_palpa(io_args + "--out " + d + "/full.mhd --truth " + d + "/truth.mhd --png " + d +
+                              "/overlay.png --json");
+  ASSERT_EQ(full.exit_code, 0) << c.name << ": " << full.output;
+  const auto j = last_json_line(full.output);
+  EXPECT_GE(j["valid_fraction"].get<double>(), 0.95) << c.name << " " << j.dump();
+  EXPECT_NEAR(j["mean_strain"].get<double>(), eps, 0.05 * eps) << c.name << " " << j.dump();
+  EXPECT_GE(j["snre"].get<double>(), 10.0) << c.name << " " << j.dump();
+  // The overlay is the scan-converted frame (0.25 mm pixels) plus the legend.
+  io::FloatMap grid(sp.geometry, c.lines, c.samples);
+  const ScanConverter sc(ScanConvertParams{}, sp.geometry, c.lines, c.samples, grid);
+  const auto [w, h] = png_size(dir.path() / "overlay.png");
+  EXPECT_EQ(w, sc.width() + OverlayParams{}.legend_width_px) << c.name;
+  EXPECT_EQ(h, sc.height()) << c.name;
+  // An ROI touching the last sample and the last line: the same values as the full run.
+  const int u0 = c.lines / 3, wl = c.lines - u0, v0 = c.samples / 2, hs = c.samples - v0;
+  const auto roi =
+      run_palpa(io_args + "--out " + d + "/roi.mhd --png " + d + "/roi.png --roi " + std::to_string(u0) +
+                "," + std::to_string(v0) + "," + std::to_string(wl) + "," + std::to_string(hs));
+  ASSERT_EQ(roi.exit_code, 0) << c.name << ": " << roi.output;
+  const auto f = io::read_float_map(dir.path() / "full.mhd", io::NanPolicy::allow);
+  const auto r = io::read_float_map(dir.path() / "roi.mhd", io::NanPolicy::allow);
+  EXPECT_EQ(r.lines, wl);
+  EXPECT_DOUBLE_EQ(r.offset[0], u0);
+  EXPECT_GT(r.samples, 0);
+  const int j0 = static_cast<int>(std::lround((r.offset[1] - f.offset[1]) / f.spacing[1]));
+  int mismatches = 0, valid = 0;
+  for (int i = 0; i < r.lines; ++i) {
+    for (int k = 0; k < r.samples; ++k) {
+      const float a = r.at(i, k), b = f.at(u0 + i, j0 + k);
+      mismatches += (a == b || (std::isnan(a) && std::isnan(b))) ? 0 : 1;
+      valid += std::isfinite(a) ? 1 : 0;
+    }
+  }
+  EXPECT_EQ(mismatches, 0) << c.name;
+  EXPECT_GT(valid, r.lines * r.samples / 2) << c.name;
+  EXPECT_TRUE(fs::file_size(dir.path() / "roi.png") > 100);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    RealScanners, ElastoCliOddFrame,
+    // 15 MHz and 7.5 MHz at 0.3-0.5 % strain: at 1 % the plain NCC without a prior loses
+    // those bands to strain decorrelation (valid_fraction 0 at 15 MHz, issue 13 part 3).
+    ::testing::Values(OddFrame{"linear_64x2150_6p3MHz_40MHz", false, 64, 2150, 0.07e-3, 6.3e6, 40e6, 0.01},
+                      OddFrame{"convex_128x2077_3MHz_20MHz", true, 128, 2077, 0.01068, 3.0e6, 20e6, 0.01},
+                      OddFrame{"linear_512x1999_15MHz_80MHz", false, 512, 1999, 0.07e-3, 15e6, 80e6, 0.003},
+                      OddFrame{"convex_96x2151_7p5MHz_33MHz", true, 96, 2151, 0.008, 7.5e6, 100e6 / 3.0,
+                               0.005}),
+    [](const auto& p) { return std::string(p.param.name); });
+
+TEST(ElastoCli, SequenceOfOddFrames) {
+  const OddFrame c{"linear_72x2077_7p5MHz_50MHz", false, 72, 2077, 0.1e-3, 7.5e6, 50e6, 0.004};
+  const TempDir dir("elasto-odd-seq");
+  const TempDir out("elasto-odd-seq-out");
+  std::vector<test::DisplacementField> fields;
+  for (int n = 0; n < 5; ++n) {
+    const double e = 0.004 * n;
+    fields.push_back([e](int, double z) { return -e * z; });
+  }
+  const auto frames = test::make_frames(synthetic_for(c, 77), fields);
+  for (std::size_t n = 0; n < frames.size(); ++n) {
+    io::write(dir.path() / ("frame_" + std::to_string(100 + n) + ".mhd"), frames[n]);
+  }
+  const auto r = run_palpa("elasto --sequence " + dir.path().string() + " --out " + out.path().string() +
+                           " --pairing consecutive --json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = last_json_line(r.output);
+  ASSERT_EQ(j["frames"].size(), frames.size() - 1);
+  for (const auto& f : j["frames"]) {
+    EXPECT_NEAR(f["mean_strain"].get<double>(), 0.004, 0.0004) << f.dump();
+    const auto m = io::read_float_map(f["output"].get<std::string>(), io::NanPolicy::allow);
+    EXPECT_EQ(m.lines, c.lines);
+    EXPECT_EQ(m.geometry, geometry_of(c));
+  }
+}
+
+// ------------------------------------------------ a pair laid out as UsTK writes it
+// The bytes are written here by hand (not by io::write): UsTK's header (as in
+// tests/fixtures/ustk/) and each scan line contiguous in the .raw file.
+
+void write_ustk_rf2d_by_hand(const fs::path& mhd, const io::RfFrame& f, bool line_index_fastest) {
+  const auto& g = f.geometry;
+  std::ofstream h(mhd, std::ios::binary);
+  h << "NDims = 2\n"
+    << "DimSize = " << f.lines << " " << f.samples << " \n"
+    << "ElementSpacing = 1.000000 1.000000 \n"
+    << "ElementType = MET_SHORT\n"
+    << "ElementByteOrderMSB = 0\n"
+    << "ElementDataFile = " << mhd.stem().string() << ".raw\n"
+    << "Comment = Availables ultrasound image types are RF_2D, RF_3D, PRESCAN_2D, PRESCAN_3D, "
+       "POSTSCAN_2D and POSTSCAN_3D.\n"
+    << "UltrasoundImageType = RF_2D\n"
+    << "IsTransducerConvex = " << (g.convex ? 1 : 0) << "\n"
+    << "TransducerRadius = " << std::scientific << g.transducer_radius_m << "\n"
+    << "ScanLinePitch = " << g.scan_line_pitch << "\n"
+    << std::fixed << std::setprecision(0) << "TransmitFrequency = " << g.transmit_frequency_hz << "\n"
+    << "SamplingFrequency = " << g.sampling_frequency_hz << "\n"
+    << std::scientific << std::setprecision(6) << "AxialResolution = " << g.axial_resolution_m << "\n"
+    << "Timestamp = \n";
+  std::vector<unsigned char> raw;
+  const auto put = [&raw](std::int16_t x) {
+    const auto u = static_cast<std::uint16_t>(x);
+    raw.push_back(static_cast<unsigned char>(u & 0xffu));
+    raw.push_back(static_cast<unsigned char>(u >> 8));
+  };
+  if (line_index_fastest) { // MetaIO order: the layout palpa wrote before issue 13
+    for (int v = 0; v < f.samples; ++v) {
+      for (int u = 0; u < f.lines; ++u) {
+        put(f.at(u, v));
+      }
+    }
+  } else { // UsTK: scan line 0, samples 0..N-1, then scan line 1, ...
+    for (int u = 0; u < f.lines; ++u) {
+      for (int v = 0; v < f.samples; ++v) {
+        put(f.at(u, v));
+      }
+    }
+  }
+  fs::path raw_path = mhd;
+  raw_path.replace_extension(".raw");
+  std::ofstream r(raw_path, std::ios::binary);
+  r.write(reinterpret_cast<const char*>(raw.data()), static_cast<std::streamsize>(raw.size()));
+}
+
+TEST(ElastoCli, PairInTheUstkLayoutGivesAValidMap) {
+  // Like the phantom recording of issue 13 (linear, 0.07 mm pitch, 6.3 MHz, 40 MHz,
+  // 2150 samples), fewer lines; 0.5 % strain.
+  const OddFrame c{"ustk_linear", false, 96, 2150, 0.07e-3, 6.3e6, 40e6, 0.005};
+  const TempDir dir("elasto-ustk");
+  auto sp = synthetic_for(c, 2150);
+  sp.snr_db = 30.0;
+  const auto pair = test::make_pair(sp, test::uniform_strain(0.005));
+  write_ustk_rf2d_by_hand(dir.path() / "pre.mhd", pair.pre, false);
+  write_ustk_rf2d_by_hand(dir.path() / "post.mhd", pair.post, false);
+  write_ustk_rf2d_by_hand(dir.path() / "pre_t.mhd", pair.pre, true);
+  write_ustk_rf2d_by_hand(dir.path() / "post_t.mhd", pair.post, true);
+  const auto d = dir.path().string();
+  const auto r = run_palpa("elasto --pre " + d + "/pre.mhd --post " + d + "/post.mhd --out " + d +
+                           "/strain.mhd --png " + d + "/o.png --json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = last_json_line(r.output);
+  EXPECT_GE(j["valid_fraction"].get<double>(), 0.95) << j.dump();
+  EXPECT_NEAR(j["mean_strain"].get<double>(), 0.005, 0.0005) << j.dump();
+  // The same bytes in the line-fastest order (palpa's layout before issue 13)
+  // scramble every scan line: the map must be (almost) empty, or the test
+  // would not tell the two layouts apart.
+  const auto t = run_palpa("elasto --pre " + d + "/pre_t.mhd --post " + d + "/post_t.mhd --out " + d +
+                           "/strain_t.mhd --json");
+  ASSERT_EQ(t.exit_code, 0) << t.output;
+  const auto jt = last_json_line(t.output);
+  EXPECT_LT(jt["valid_fraction"].get<double>(), 0.3) << jt.dump();
+  std::cout << "UsTK-layout pair: valid_fraction " << j["valid_fraction"] << ", mean strain "
+            << j["mean_strain"] << "; transposed: valid_fraction " << jt["valid_fraction"] << "\n";
 }
 
 class ElastoCliErrors : public ::testing::Test {

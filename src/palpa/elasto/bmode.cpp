@@ -43,18 +43,29 @@ BmodeWorkspace::BmodeWorkspace(const BmodeParams& p, const io::ProbeGeometry& g,
     throw std::invalid_argument("elasto::BmodeWorkspace: frame " + std::to_string(lines) + " x " +
                                 std::to_string(samples) + ", expected positive sizes");
   }
-  if (p.envelope_decimation < 1 || samples % p.envelope_decimation != 0) {
-    throw std::invalid_argument(
-        "elasto::BmodeParams: envelope_decimation = " + std::to_string(p.envelope_decimation) +
-        ", expected >= 1 and dividing samples = " + std::to_string(samples));
+  if (p.envelope_decimation < 1) {
+    throw std::invalid_argument("elasto::BmodeParams: envelope_decimation = " +
+                                std::to_string(p.envelope_decimation) + ", expected >= 1");
   }
   if (!(p.dynamic_range_db > 0.0)) {
     throw std::invalid_argument(
         "elasto::BmodeParams: dynamic_range_db = " + std::to_string(p.dynamic_range_db) + ", expected > 0");
   }
-  const int m = samples / p.envelope_decimation;
+  // M = max(ceil(N / D), ceil(N f0 / fs)) bins and envelope values per line (at most
+  // N/2 + 1, the analytic spectrum), on a grid of step N / M.
+  int m = samples / p.envelope_decimation + (samples % p.envelope_decimation != 0 ? 1 : 0);
+  if (g.sampling_frequency_hz > 0.0 && g.transmit_frequency_hz > 0.0) {
+    const double f0_bins = std::ceil(g.transmit_frequency_hz * samples / g.sampling_frequency_hz);
+    m = std::max(m, static_cast<int>(std::min(f0_bins, static_cast<double>(samples / 2 + 1))));
+  }
   image = io::FloatMap(g, lines, m);
-  image.spacing[1] = p.envelope_decimation;
+  image.spacing[1] = static_cast<double>(samples) / static_cast<double>(m);
+  // Window of M bins centred on f0, inside the analytic spectrum's bins 0 .. N/2.
+  if (g.sampling_frequency_hz > 0.0 && g.transmit_frequency_hz > 0.0) {
+    const double centre = std::round(g.transmit_frequency_hz * samples / g.sampling_frequency_hz);
+    const double last_start = std::max(0, samples / 2 + 1 - m);
+    first_bin_ = static_cast<int>(std::clamp(centre - static_cast<double>(m / 2), 0.0, last_start));
+  }
   envelope = image;
   line_in.assign(idx(samples), 0.0f);
   spectrum.assign(idx(samples / 2 + 1), {});
@@ -87,11 +98,14 @@ bool compute_bmode(const BmodeParams& p, BmodeWorkspace& ws, const io::RfFrame& 
     }
     fftwf_execute_dft_r2c(static_cast<fftwf_plan>(ws.plan_forward), ws.line_in.data(),
                           as_fftw(ws.spectrum.data()));
-    // Analytic spectrum, bins k < M: X[0], 2 X[k] (0 < k < N/2), X[N/2].
-    const int keep = std::min(m, half + 1);
-    for (int k = 0; k < keep; ++k) {
-      const float w = (k == 0 || k == half) ? 1.0f : 2.0f;
-      ws.baseband[idx(k)] = w * ws.spectrum[idx(k)];
+    // Analytic spectrum X[0], 2 X[k] (0 < k < N/2), X[N/2] (N even), bins s .. s + M - 1
+    // moved to 0 .. M - 1 (the envelope is blind to the shift).
+    const int s0 = ws.first_bin();
+    const int keep = std::min(m, half + 1 - s0);
+    for (int i = 0; i < keep; ++i) {
+      const int k = s0 + i;
+      const float w = (k == 0 || (k == half && n % 2 == 0)) ? 1.0f : 2.0f; // odd N: no Nyquist bin
+      ws.baseband[idx(i)] = w * ws.spectrum[idx(k)];
     }
     std::fill(ws.baseband.begin() + keep, ws.baseband.end(), std::complex<float>{});
     fftwf_execute_dft(static_cast<fftwf_plan>(ws.plan_inverse), as_fftw(ws.baseband.data()),

@@ -156,7 +156,11 @@ TruthComparison compare_to_truth(const io::FloatMap& strain, const io::FloatMap&
   TruthComparison c;
   const auto err = error_vs_truth(strain.data, tvals, all);
   if (err.count == 0) {
-    throw std::invalid_argument("compare_to_truth: no strain grid point falls on the truth grid");
+    const auto on_truth = static_cast<std::size_t>(std::count(all.begin(), all.end(), std::uint8_t{1}));
+    throw std::invalid_argument(
+        on_truth == 0 ? std::string("compare_to_truth: no strain grid point falls on the truth grid")
+                      : "compare_to_truth: none of the " + std::to_string(on_truth) +
+                            " strain grid points on the truth grid has a valid strain estimate");
   }
   c.compared = err.count;
   c.bias = err.bias;
