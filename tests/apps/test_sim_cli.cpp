@@ -184,3 +184,38 @@ TEST(SimCli, SigintEndsTheRunThroughAControlledStopWithACompleteFolder) {
   EXPECT_TRUE(s.contains("force_rms_error_N"));
   EXPECT_TRUE(fs::exists(out / "report.md"));
 }
+
+// Probes and frames as real scanners have them (issue 13): sample counts that
+// are a multiple of nothing, 3-15 MHz at 20-80 MHz, 64 lines, through the
+// whole closed loop (RF synthesis, elastography, B-mode, haptics, report).
+struct SimProbe {
+  const char* name;
+  const char* sets;
+  int rf_frames; // 2 s at the frame rate
+};
+
+class SimCliProbe : public ::testing::TestWithParam<SimProbe> {};
+
+TEST_P(SimCliProbe, RunsAndScoresElastograms) {
+  const SimProbe& c = GetParam();
+  const test::TempDir d(std::string("sim-probe-") + c.name);
+  const auto r = test::run_palpa("sim --scenario " + kScenario + " " + c.sets +
+                                 " --duration 2 --no-figures --out " + (d.path() / "run").string());
+  ASSERT_EQ(r.exit_code, 0) << c.name << ": " << r.output;
+  const auto s = summary(d.path() / "run");
+  EXPECT_EQ(s["rf_frames"].get<int>(), c.rf_frames) << c.name;
+  EXPECT_GE(s["elasto_frames_scored"].get<int>(), 3) << c.name << " " << s.dump();
+  EXPECT_TRUE(s["snre"].is_number()) << c.name << " " << s.dump(); // a finite score, not null
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    RealScanners, SimCliProbe,
+    ::testing::Values(SimProbe{"convex_64x2151_7p5MHz_50MHz",
+                               "--set probe.lines=64 --set probe.samples=2151 "
+                               "--set probe.sampling_frequency_hz=50e6 --set rf.center_frequency_hz=7.5e6",
+                               80},
+                      SimProbe{"convex_128x2077_3MHz_20MHz",
+                               "--set probe.lines=128 --set probe.samples=2077 "
+                               "--set probe.sampling_frequency_hz=20e6 --set rf.center_frequency_hz=3e6",
+                               80}),
+    [](const auto& p) { return std::string(p.param.name); });

@@ -116,6 +116,37 @@ TEST(Scenario, FrameRateBoundFollowsTheDepth) {
   expect_error("probe: {samples: 3840}\nrf: {frame_rate_hz: 82}\n", {"rf.frame_rate_hz", "81.38"});
 }
 
+TEST(Scenario, TransmitBandAboveNyquistIsRejected) {
+  // 15 MHz with a 60 % band reaches 19.5 MHz: fine at 40 MHz, aliased at 36 MHz.
+  const Scenario s = parse_scenario("rf: {center_frequency_hz: 15e6}\n", "ok");
+  EXPECT_DOUBLE_EQ(s.rf.center_frequency_hz, 15e6);
+  expect_error("probe: {sampling_frequency_hz: 36e6}\nrf: {center_frequency_hz: 15e6}\n",
+               {"rf.center_frequency_hz", "15000000", "1.95e+07", "Nyquist", "1.8e+07"});
+}
+
+TEST(Scenario, RealScannerFrameSizesAndBandsAreAccepted) {
+  // Sample counts that are a multiple of nothing, 64-512 lines, 3-15 MHz at 20-80 MHz.
+  struct Case {
+    const char* yaml;
+    int lines, samples;
+  };
+  for (const Case& c :
+       {Case{"probe: {lines: 64, samples: 2151, sampling_frequency_hz: 20e6}\n"
+             "rf: {center_frequency_hz: 3e6}\n",
+             64, 2151},
+        Case{"probe: {lines: 512, samples: 1999, line_pitch_rad: 0.003, sampling_frequency_hz: "
+             "80e6}\nrf: {center_frequency_hz: 15e6, frame_rate_hz: 30}\n",
+             512, 1999},
+        Case{"probe: {lines: 384, samples: 2077, line_pitch_rad: 0.003}\nrf: {center_frequency_hz: 6.3e6, "
+             "frame_rate_hz: "
+             "20}\n",
+             384, 2077}}) {
+    const Scenario s = parse_scenario(c.yaml, "ok");
+    EXPECT_EQ(s.probe.lines, c.lines) << c.yaml;
+    EXPECT_EQ(s.probe.samples, c.samples) << c.yaml;
+  }
+}
+
 TEST(Scenario, PoissonRatioOfOneHalfIsRejected) {
   expect_error("phantom: {poisson_ratio: 0.5}\n", {"phantom.poisson_ratio", "0.5", "0.4999"});
 }

@@ -3,8 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <fstream>
+#include <iterator>
 #include <string>
+#include <vector>
 
 #include "cli_support.hpp"
 #include "palpa/io/metaimage.hpp"
@@ -61,6 +64,49 @@ TEST(SimulateRfCli, WritesFramesStrainMapsAndForces) {
       EXPECT_LT(e, 10.0 * dd / 0.1);
     }
   }
+}
+
+/// Normalised autocorrelation at `lag` of the int16 stream in `raw` (little-endian).
+double stream_autocorrelation(const std::vector<char>& raw, std::size_t lag) {
+  std::vector<double> x(raw.size() / 2);
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    const auto lo = static_cast<unsigned char>(raw[2 * k]), hi = static_cast<unsigned char>(raw[2 * k + 1]);
+    x[k] = static_cast<std::int16_t>(static_cast<std::uint16_t>(lo | (hi << 8)));
+  }
+  double sxy = 0.0, sxx = 0.0;
+  for (std::size_t k = 0; k + lag < x.size(); ++k) {
+    sxy += x[k] * x[k + lag];
+    sxx += x[k] * x[k];
+  }
+  return sxy / sxx;
+}
+
+TEST(SimulateRfCli, WritesRfInTheUstkLayout) {
+  // Read the .raw bytes without palpa's reader. In UsTK's RF_2D layout
+  // consecutive values are consecutive samples of one scan line, so the RF
+  // carrier shows in the byte stream: at 4.5 MHz and 40 MHz a lag of 4
+  // samples is nearly half a period (correlation ~ cos(2 pi 4.5 4 / 40) times
+  // the envelope's, ~ -0.8) and a lag of 9 about one period (positive). In the
+  // MetaIO order (line index fastest) consecutive values would be neighbouring
+  // scan lines at one depth, 4 lines apart being several beam widths: ~ 0.
+  const TempDir dir("simulate-rf-layout");
+  const auto sc = small_scenario(dir);
+  const auto out = dir.path() / "out";
+  const auto r = run_palpa("simulate-rf --scenario " + sc.string() + " --frames 1 --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto frames = read_csv(out / "frames.csv");
+  ASSERT_EQ(frames.rows.size(), 1u);
+  auto raw_path = out / frames.rows[0][5];
+  std::ifstream mhd(raw_path);
+  const std::string header((std::istreambuf_iterator<char>(mhd)), std::istreambuf_iterator<char>());
+  EXPECT_NE(header.find("DimSize = 48 2400\n"), std::string::npos) << header;
+  EXPECT_NE(header.find("PalpaDataOrder = SampleFastest\n"), std::string::npos) << header;
+  raw_path.replace_extension(".raw");
+  std::ifstream in(raw_path, std::ios::binary);
+  const std::vector<char> raw((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ASSERT_EQ(raw.size(), 48u * 2400u * 2u);
+  EXPECT_LT(stream_autocorrelation(raw, 4), -0.5);
+  EXPECT_GT(stream_autocorrelation(raw, 9), 0.3);
 }
 
 TEST(SimulateRfCli, RejectsBadArguments) {

@@ -85,6 +85,15 @@ void validate(const Scenario& s, const std::string& source) {
   if (s.probe.lines < 1) {
     fail(source, "probe.lines", fmt::format("{}", s.probe.lines), "at least 1 scan line");
   }
+  // The pulse's -6 dB band, f0 (1 +- B/2), must lie below the Nyquist frequency
+  // fs / 2, or the synthesised RF aliases (e.g. 15 MHz, B = 0.6 needs fs > 39 MHz).
+  const double band_top_hz = s.rf.center_frequency_hz * (1.0 + 0.5 * s.rf.fractional_bandwidth);
+  if (band_top_hz >= 0.5 * s.probe.sampling_frequency_hz) {
+    fail(source, "rf.center_frequency_hz", fmt::format("{}", s.rf.center_frequency_hz),
+         fmt::format("a band f0 (1 + fractional_bandwidth / 2) = {:.4g} Hz below the Nyquist frequency "
+                     "probe.sampling_frequency_hz / 2 = {:.4g} Hz",
+                     band_top_hz, 0.5 * s.probe.sampling_frequency_hz));
+  }
   const double bound_hz = s.probe.max_frame_rate_hz();
   if (!(s.rf.frame_rate_hz > 0.0) || s.rf.frame_rate_hz > bound_hz) {
     fail(source, "rf.frame_rate_hz", fmt::format("{}", s.rf.frame_rate_hz),
