@@ -56,7 +56,8 @@ BmodeWorkspace::BmodeWorkspace(const BmodeParams& p, const io::ProbeGeometry& g,
   int m = samples / p.envelope_decimation + (samples % p.envelope_decimation != 0 ? 1 : 0);
   if (g.sampling_frequency_hz > 0.0 && g.transmit_frequency_hz > 0.0) {
     const double f0_bins = std::ceil(g.transmit_frequency_hz * samples / g.sampling_frequency_hz);
-    m = std::max(m, static_cast<int>(std::min(f0_bins, static_cast<double>(samples / 2 + 1))));
+    const int spectrum_bins = samples / 2 + 1; // analytic spectrum, bins 0 .. N/2
+    m = std::max(m, static_cast<int>(std::min(f0_bins, static_cast<double>(spectrum_bins))));
   }
   image = io::FloatMap(g, lines, m);
   image.spacing[1] = static_cast<double>(samples) / static_cast<double>(m);
@@ -64,7 +65,8 @@ BmodeWorkspace::BmodeWorkspace(const BmodeParams& p, const io::ProbeGeometry& g,
   if (g.sampling_frequency_hz > 0.0 && g.transmit_frequency_hz > 0.0) {
     const double centre = std::round(g.transmit_frequency_hz * samples / g.sampling_frequency_hz);
     const double last_start = std::max(0, samples / 2 + 1 - m);
-    first_bin_ = static_cast<int>(std::clamp(centre - static_cast<double>(m / 2), 0.0, last_start));
+    const int half_window = m / 2;
+    first_bin_ = static_cast<int>(std::clamp(centre - half_window, 0.0, last_start));
   }
   envelope = image;
   line_in.assign(idx(samples), 0.0f);
