@@ -30,9 +30,11 @@ const test::RfPair& full_pair() {
   return pair;
 }
 
-void run(benchmark::State& state, const Region* roi, bool two_pass, double prestretch) {
+void run(benchmark::State& state, const Region* roi, bool two_pass, double prestretch,
+         Method method = Method::plain) {
   const auto& pair = full_pair();
-  const EstimatorParams p;
+  EstimatorParams p;
+  p.method = method;
   Workspace ws(p, pair.pre.geometry, pair.pre.lines, pair.pre.samples);
   const Region r = roi != nullptr ? *roi : full_region(ws);
   for (auto _ : state) {
@@ -67,6 +69,16 @@ void BM_StrainRoi32x1000TwoPass(benchmark::State& state) {
 void BM_StrainRoi32x1000Prestretched(benchmark::State& state) {
   const Region roi{48, 32, 3000, 1000};
   run(state, &roi, false, 0.01);
+}
+
+// Method::robust (robust.hpp): lateral search, NCC against the shifted and stretched post
+// line, IRLS regularisation, strain. Single thread.
+void BM_RobustFullFrameTwoPass(benchmark::State& state) {
+  run(state, nullptr, true, 0.0, Method::robust);
+}
+void BM_RobustRoi32x1000TwoPass(benchmark::State& state) {
+  const Region roi{48, 32, 3000, 1000};
+  run(state, &roi, true, 0.0, Method::robust);
 }
 
 // Two threads, each on half of the scan lines with its own workspace (the split a runtime
@@ -153,6 +165,8 @@ BENCHMARK(BM_StrainFullFrameSinglePass)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainFullFramePrestretched)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainRoi32x1000TwoPass)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainRoi32x1000Prestretched)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RobustFullFrameTwoPass)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RobustRoi32x1000TwoPass)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainFullFrameTwoThreads)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_NccKernel8Lags)->Arg(104);
 } // namespace

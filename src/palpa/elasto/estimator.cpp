@@ -7,6 +7,7 @@
 #include <string>
 
 #include "palpa/elasto/ncc_kernel.hpp"
+#include "palpa/elasto/robust.hpp"
 
 namespace palpa::elasto {
 namespace {
@@ -77,6 +78,30 @@ int argmax8(const float* c) noexcept {
   return m;
 }
 
+// Checks at entry of estimate() (always on).
+Status check_inputs(const EstimatorParams& p, const Workspace& ws, const io::RfFrame& pre,
+                    const io::RfFrame& post, const Region& roi, double prestretch_strain) noexcept {
+  const Grid& g = ws.grid();
+  if (pre.lines != post.lines || pre.samples != post.samples || pre.lines != ws.lines() ||
+      pre.samples != g.samples || pre.data.size() != pre.size() || post.data.size() != post.size()) {
+    return Status::size_mismatch;
+  }
+  if (!(pre.geometry == post.geometry) || !(pre.geometry == ws.geometry())) {
+    return Status::geometry_mismatch;
+  }
+  if (roi.line0 < 0 || roi.lines < 1 || roi.line0 + roi.lines > pre.lines || roi.sample0 < 0 ||
+      roi.samples < 1 || roi.sample0 + roi.samples > pre.samples) {
+    return Status::roi_outside_frame;
+  }
+  if (!(std::abs(prestretch_strain) <= kMaxPrestretch)) {
+    return Status::prestretch_out_of_range;
+  }
+  if (p.method == Method::robust && p.max_lateral_lines != ws.max_lateral_lines()) {
+    return Status::lateral_out_of_range;
+  }
+  return Status::ok;
+}
+
 } // namespace
 
 const char* to_string(Status s) noexcept {
@@ -88,6 +113,7 @@ const char* to_string(Status s) noexcept {
   case Status::roi_outside_frame: return "ROI lies (partly) outside the frame";
   case Status::roi_too_small: return "ROI contains no strain grid point";
   case Status::prestretch_out_of_range: return "prestretch strain outside [-0.5, 0.5]";
+  case Status::lateral_out_of_range: return "max_lateral_lines differs from the workspace's (robust method)";
   }
   return "unknown status";
 }
@@ -114,6 +140,33 @@ Grid Grid::make(const EstimatorParams& p, const io::ProbeGeometry& geo, int samp
   }
   if (p.max_guided_steps < 0) {
     bad("max_guided_steps", p.max_guided_steps, ">= 0");
+  }
+  if (p.method != Method::plain && p.method != Method::robust) {
+    bad("method", static_cast<double>(p.method), "plain (0) or robust (1)");
+  }
+  if (p.max_lateral_lines < 0 || p.max_lateral_lines > kMaxLateralLines) {
+    bad("max_lateral_lines", p.max_lateral_lines, "in [0, " + std::to_string(kMaxLateralLines) + "]");
+  }
+  if (!(p.regularisation_axial >= 0.0 && p.regularisation_axial <= 1e4)) {
+    bad("regularisation_axial", p.regularisation_axial, "in [0, 1e4]");
+  }
+  if (!(p.regularisation_lateral >= 0.0 && p.regularisation_lateral <= 1e4)) {
+    bad("regularisation_lateral", p.regularisation_lateral, "in [0, 1e4]");
+  }
+  if (!(p.regularisation_curvature >= 0.0 && p.regularisation_curvature <= 1e6)) {
+    bad("regularisation_curvature", p.regularisation_curvature, "in [0, 1e6]");
+  }
+  if (!(p.robust_scale_samples > 0.0 && p.robust_scale_samples <= 1e3)) {
+    bad("robust_scale_samples", p.robust_scale_samples, "in (0, 1e3]");
+  }
+  if (p.robust_iterations < 1 || p.robust_iterations > 10) {
+    bad("robust_iterations", p.robust_iterations, "in [1, 10]");
+  }
+  if (p.relaxation_sweeps < 1 || p.relaxation_sweeps > 10) {
+    bad("relaxation_sweeps", p.relaxation_sweeps, "in [1, 10]");
+  }
+  if (!(p.robust_min_correlation >= -1.0 && p.robust_min_correlation < 1.0)) {
+    bad("robust_min_correlation", p.robust_min_correlation, "in [-1, 1)");
   }
   Grid g;
   g.samples = samples;
@@ -182,6 +235,19 @@ Workspace::Workspace(const EstimatorParams& p, const io::ProbeGeometry& geometry
   for (int i = 0; i < k; ++i) {
     strain_coeff[idx(i)] = (i - mid) / (grid_.step_samples * sum_sq);
   }
+  // Method::robust scratch (small next to the frame: one float per window).
+  max_lateral_lines_ = p.max_lateral_lines;
+  const std::size_t cells = idx(lines) * idx(grid_.windows);
+  rob_residual_hat.assign(cells, 0.0f);
+  rob_weight0.assign(cells, 0.0f);
+  rob_residual.assign(cells, 0.0f);
+  rob_weight.assign(cells, 0.0f);
+  rob_band.assign(idx(grid_.windows), 0.0);
+  rob_factor.assign(3 * cells, 0.0);
+  rob_score.assign(idx(2 * kMaxLateralLines + 1), 0.0f);
+  rob_line_lag.assign(3 * idx(grid_.windows), 0.0f);
+  post_lat.assign(idx(samples), 0.0f);
+  lateral_shift_lines.assign(idx(lines), 0.0f);
 }
 
 Region full_region(const Workspace& ws) noexcept {
@@ -196,20 +262,11 @@ Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
 Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre, const io::RfFrame& post,
                 const Region& roi, double prestretch_strain) noexcept {
   const Grid& g = ws.grid();
-  // --- Checks at entry (always on).
-  if (pre.lines != post.lines || pre.samples != post.samples || pre.lines != ws.lines() ||
-      pre.samples != g.samples || pre.data.size() != pre.size() || post.data.size() != post.size()) {
-    return Status::size_mismatch;
+  if (const Status c = check_inputs(p, ws, pre, post, roi, prestretch_strain); c != Status::ok) {
+    return c;
   }
-  if (!(pre.geometry == post.geometry) || !(pre.geometry == ws.geometry())) {
-    return Status::geometry_mismatch;
-  }
-  if (roi.line0 < 0 || roi.lines < 1 || roi.line0 + roi.lines > pre.lines || roi.sample0 < 0 ||
-      roi.samples < 1 || roi.sample0 + roi.samples > pre.samples) {
-    return Status::roi_outside_frame;
-  }
-  if (!(std::abs(prestretch_strain) <= kMaxPrestretch)) {
-    return Status::prestretch_out_of_range;
+  if (p.method == Method::robust) {
+    return detail::estimate_robust(p, ws, pre, post, roi, prestretch_strain, false, nullptr);
   }
   const double stretch = 1.0 - prestretch_strain; // s: post sample read for pre sample v is v s
   const int n = g.window_samples;
@@ -414,6 +471,12 @@ double mean_valid(const io::FloatMap& m) noexcept {
 
 Status estimate_two_pass(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
                          const io::RfFrame& post, const Region& roi, double* prestretch_used) noexcept {
+  if (p.method == Method::robust) { // its own pass 1 (lateral search, then the mean strain)
+    if (const Status c = check_inputs(p, ws, pre, post, roi, 0.0); c != Status::ok) {
+      return c;
+    }
+    return detail::estimate_robust(p, ws, pre, post, roi, 0.0, true, prestretch_used);
+  }
   // Pass 1: central band of scan lines, no stretching.
   const int band = std::clamp(p.coarse_pass_lines, 1, ws.lines());
   const Region coarse{(ws.lines() - band) / 2, band, 0, ws.grid().samples};

@@ -63,8 +63,14 @@
 
 namespace palpa::elasto {
 
+/// Displacement estimator: the plain windowed NCC above, or the robust,
+/// regularised one of robust.hpp (lateral search and shift of the post line,
+/// then a global energy with continuity in both directions, solved by IRLS).
+enum class Method : std::uint8_t { plain, robust };
+
 /// Tunables of the displacement and strain estimator (SI units).
 struct EstimatorParams {
+  Method method = Method::plain;                    ///< plain NCC or robust (robust.hpp)
   double window_length_m = 2.0e-3;                  ///< NCC window (rounded to a multiple of 8 samples)
   double window_overlap = 0.80;                     ///< fraction of a window shared with the next, [0, 1)
   double strain_kernel_length_m = 3.0e-3;           ///< axial span of the LS strain kernel (window centres)
@@ -74,6 +80,15 @@ struct EstimatorParams {
   int max_guided_steps = 4;                         ///< re-centrings of the 8-lag block per window
   int pool_half_lines = 0;                          ///< 2-D kernel: NCC pooled over u-h..u+h, h in [0, 4]
   int coarse_pass_lines = 4; ///< central scan lines of the two-pass prestretch estimate
+  // --- Method::robust only (robust.hpp).
+  int max_lateral_lines = 8;                ///< lateral search half range, scan lines, [0, 32]
+  double regularisation_axial = 5.0;        ///< alpha_a, continuity weight along a line, [0, 1e4]
+  double regularisation_lateral = 20.0;     ///< alpha_l, continuity weight across lines, [0, 1e4]
+  double regularisation_curvature = 1500.0; ///< alpha_c, weight of second differences along a line, [0, 1e6]
+  double robust_scale_samples = 1.0;        ///< tau, Cauchy scale of the data term, samples, > 0
+  int robust_iterations = 3;                ///< IRLS reweightings, [1, 10]
+  int relaxation_sweeps = 2;                ///< symmetric line-relaxation sweeps per reweighting, [1, 10]
+  double robust_min_correlation = 0.3;      ///< NCC peaks below carry no weight, [-1, 1)
 };
 
 /// The estimator's sampling grid in RF samples, derived from the parameters
@@ -117,6 +132,7 @@ enum class Status : std::uint8_t {
   roi_outside_frame,       ///< the region leaves the frame
   roi_too_small,           ///< the region holds no strain grid point
   prestretch_out_of_range, ///< |prestretch_strain| > 0.5 (or NaN)
+  lateral_out_of_range,    ///< Method::robust: max_lateral_lines differs from the workspace's
 };
 [[nodiscard]] const char* to_string(Status s) noexcept;
 
@@ -131,6 +147,7 @@ public:
   [[nodiscard]] const io::ProbeGeometry& geometry() const noexcept { return geometry_; }
   [[nodiscard]] int pool_half_lines() const noexcept { return pool_half_lines_; }
   [[nodiscard]] int buffer_lines() const noexcept { return buffer_lines_; }
+  [[nodiscard]] int max_lateral_lines() const noexcept { return max_lateral_lines_; }
 
   /// Outputs of the last estimate(), covering the requested region.
   io::FloatMap strain;               ///< axial strain, NaN = invalid
@@ -147,6 +164,19 @@ public:
   std::vector<float> peak_cm, peak_c0, peak_cp; ///< rho(d*-1), rho(d*), rho(d*+1)
   std::vector<float> peak_delta;                ///< sub-sample offsets
   std::vector<double> strain_coeff;             ///< c_i of the LS kernel
+  // Method::robust (robust.cpp): one value per (line, window) of the region, row-major.
+  std::vector<float> rob_residual_hat; ///< r^, NCC residual lag against the shifted, stretched post line
+  std::vector<float> rob_weight0;      ///< data weight rho^2 / (1 - rho^2), 0 = no estimate
+  std::vector<float> rob_residual;     ///< r, the regularised residual lag
+  std::vector<float> rob_weight;       ///< IRLS weight of the current iteration
+  std::vector<double> rob_band;        ///< banded solve of one line: one value per window
+  std::vector<double> rob_factor;      ///< LDL' factors of every line: 3 values per window
+  std::vector<float> rob_score;        ///< lateral search: mean NCC per lateral offset
+  std::vector<float> rob_line_lag;     ///< lateral search: lags of the best offset
+  std::vector<float> post_lat;         ///< post line interpolated at the lateral shift
+  /// Lateral displacement (post - pre) of each line of the region, in scan
+  /// lines, from the last Method::robust estimate (the model a + b (u - u_c)).
+  std::vector<float> lateral_shift_lines;
 
 private:
   Grid grid_;
@@ -154,6 +184,7 @@ private:
   int lines_ = 0;
   int pool_half_lines_ = 0;
   int buffer_lines_ = 1;
+  int max_lateral_lines_ = 0;
 };
 
 /// Full-frame region of a workspace.
@@ -176,6 +207,11 @@ private:
 [[nodiscard]] Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
                               const io::RfFrame& post, const Region& roi,
                               double prestretch_strain = 0.0) noexcept;
+
+/// With p.method == Method::robust, estimate() and estimate_two_pass() run the
+/// estimator of robust.hpp instead (same outputs; the ROI bitwise invariance
+/// above is a property of the plain method only: the regularisation couples
+/// every estimate of the region).
 
 /// Full-frame estimate().
 [[nodiscard]] Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
