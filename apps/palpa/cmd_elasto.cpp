@@ -33,7 +33,7 @@ namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 struct Options {
-  std::string pre, post, out, roi, truth, png, sequence, pairing = "consecutive";
+  std::string pre, post, out, roi, truth, png, sequence, pairing = "consecutive", method = "plain";
   bool json = false;
 };
 
@@ -134,13 +134,25 @@ void write_overlay(const fs::path& png, const io::RfFrame& pre, const io::FloatM
   elasto::write_png(png, r.image());
 }
 
+// --method: the displacement estimator (elasto::Method).
+elasto::Method parse_method(const std::string& s) {
+  if (s == "plain") {
+    return elasto::Method::plain;
+  }
+  if (s == "robust") {
+    return elasto::Method::robust;
+  }
+  throw std::runtime_error("--method '" + s + "': expected plain or robust");
+}
+
 int run_pair(const Options& o) {
   const io::RfFrame pre = io::read_rf(o.pre);
   const io::RfFrame post = io::read_rf(o.post);
   check_pair(pre, post, o.pre, o.post);
   const elasto::Region roi =
       o.roi.empty() ? elasto::Region{0, pre.lines, 0, pre.samples} : parse_roi(o.roi, pre);
-  const elasto::EstimatorParams p;
+  elasto::EstimatorParams p;
+  p.method = parse_method(o.method);
   elasto::Workspace ws(p, pre.geometry, pre.lines, pre.samples);
   double prestretch = 0.0;
   const auto t0 = Clock::now();
@@ -162,6 +174,7 @@ int run_pair(const Options& o) {
   j["mean_strain"] = json_number(mean);
   j["valid_fraction"] = valid_fraction;
   j["prestretch_strain"] = prestretch;
+  j["method"] = elasto::to_string(p.method);
   j["grid"] = {{"lines", m.lines},
                {"samples", m.samples},
                {"offset", {m.offset[0], m.offset[1]}},
@@ -239,7 +252,9 @@ int run_sequence(const Options& o) {
   elasto::SequenceParams sp;
   sp.pairing = parse_pairing(o.pairing);
   const io::RfFrame first = io::read_rf(files[0]);
-  elasto::SequenceEstimator seq(sp, elasto::EstimatorParams{}, first.geometry, first.lines, first.samples);
+  elasto::EstimatorParams ep;
+  ep.method = parse_method(o.method);
+  elasto::SequenceEstimator seq(sp, ep, first.geometry, first.lines, first.samples);
   nlohmann::json frames = nlohmann::json::array();
   for (std::size_t n = 0; n < files.size(); ++n) {
     const io::RfFrame f = n == 0 ? first : io::read_rf(files[n]);
@@ -300,6 +315,10 @@ void add_elasto(CLI::App& app, CommandList& commands) {
   sub->add_option("--png", opt->png, "Overlay PNG: B-mode with the colour-coded strain and a legend");
   sub->add_option("--pairing", opt->pairing, "Sequence pairing: consecutive, band or persistence")
       ->check(CLI::IsMember({"consecutive", "band", "persistence"}))
+      ->capture_default_str();
+  sub->add_option("--method", opt->method,
+                  "Displacement estimator: plain (windowed NCC) or robust (lateral search, regularised)")
+      ->check(CLI::IsMember({"plain", "robust"}))
       ->capture_default_str();
   sub->add_flag("--json", opt->json, "Print one JSON object on stdout");
   pre->needs(post);

@@ -13,6 +13,7 @@
 #include "cli_support.hpp"
 #include "palpa/elasto/estimator.hpp"
 #include "palpa/io/metaimage.hpp"
+#include "realistic_rf.hpp"
 #include "synthetic_rf.hpp"
 
 namespace palpa::elasto {
@@ -186,6 +187,42 @@ TEST_F(ElastoCliErrors, NanInTheTruthFile) {
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("nan_truth"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("no finite strain"), std::string::npos) << r.output;
+}
+
+// A pair with lateral motion (realistic_rf.hpp): --method robust tracks it, the plain NCC does
+// not; an unknown method is refused by name.
+TEST(ElastoCli, MethodRobustOnAPairWithLateralMotion) {
+  const TempDir dir("elasto-method");
+  test::RealisticParams rp;
+  rp.geometry = test::linear_probe();
+  rp.lines = 96;
+  rp.samples = 1400;
+  rp.seed = 77;
+  test::InclusionMotion mo;
+  mo.background_strain = 0.01;
+  mo.centre_y_m = 0.013;
+  mo.radius_m = 3e-3;
+  mo.lateral_shift_m = 0.3e-3;
+  const auto pair = test::make_realistic_pair(rp, mo);
+  io::write(dir.path() / "pre.mhd", pair.pre);
+  io::write(dir.path() / "post.mhd", pair.post);
+  const auto d = dir.path().string();
+  const std::string io_args =
+      "elasto --pre " + d + "/pre.mhd --post " + d + "/post.mhd --out " + d + "/s.mhd ";
+  const auto robust = run_palpa(io_args + "--method robust --json");
+  ASSERT_EQ(robust.exit_code, 0) << robust.output;
+  const auto jr = last_json_line(robust.output);
+  EXPECT_EQ(jr["method"], "robust");
+  EXPECT_GE(jr["valid_fraction"].get<double>(), 0.9);
+  EXPECT_NEAR(jr["prestretch_strain"].get<double>(), 0.01, 0.004);
+  const auto plain = run_palpa(io_args + "--json");
+  ASSERT_EQ(plain.exit_code, 0) << plain.output;
+  const auto jp = last_json_line(plain.output);
+  EXPECT_EQ(jp["method"], "plain");
+  EXPECT_LT(jp["valid_fraction"].get<double>(), jr["valid_fraction"].get<double>());
+  const auto bad = run_palpa(io_args + "--method fancy");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("--method"), std::string::npos) << bad.output;
 }
 
 TEST_F(ElastoCliErrors, MissingInputAndBadPairing) {

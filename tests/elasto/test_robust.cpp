@@ -9,7 +9,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -99,7 +98,7 @@ struct Case {
 Case linear_case(double strain, double lateral_m, std::uint64_t seed) {
   Case c{"", {}, {}};
   c.rp.geometry = test::linear_probe();
-  c.rp.seed = seed + (std::getenv("EXP_SEED") ? std::strtoull(std::getenv("EXP_SEED"), nullptr, 10) : 0u);
+  c.rp.seed = seed;
   c.mo.background_strain = strain;
   c.mo.centre_y_m = 0.02;
   c.mo.radius_m = 5e-3;
@@ -114,7 +113,7 @@ Case convex_case(double strain, std::uint64_t seed) {
   c.rp.samples = 2560;
   c.rp.lateral_fwhm_m = 1.0e-3;
   c.rp.scatterers_per_mm2 = 60.0;
-  c.rp.seed = seed + (std::getenv("EXP_SEED") ? std::strtoull(std::getenv("EXP_SEED"), nullptr, 10) : 0u);
+  c.rp.seed = seed;
   c.mo.background_strain = strain;
   c.mo.centre_y_m = 0.03;
   c.mo.radius_m = 6e-3;
@@ -132,41 +131,10 @@ Both run_both(const Case& c, const RealisticPair& pair) {
   for (const Method method : {Method::plain, Method::robust}) {
     EstimatorParams p;
     p.method = method;
-    if (const char* e = std::getenv("EXP_AA"))
-      p.regularisation_axial = std::atof(e);
-    if (const char* e = std::getenv("EXP_AL"))
-      p.regularisation_lateral = std::atof(e);
-    if (const char* e = std::getenv("EXP_AC"))
-      p.regularisation_curvature = std::atof(e);
-    if (const char* e = std::getenv("EXP_IT"))
-      p.robust_iterations = std::atoi(e);
-    if (const char* e = std::getenv("EXP_SW"))
-      p.relaxation_sweeps = std::atoi(e);
-    if (const char* e = std::getenv("EXP_K"))
-      p.strain_kernel_length_m = std::atof(e);
-    if (const char* e = std::getenv("EXP_W"))
-      p.window_length_m = std::atof(e);
     Workspace ws(p, pair.pre.geometry, pair.pre.lines, pair.pre.samples);
     double eps_used = 0.0;
     const Status s = estimate_two_pass(p, ws, pair.pre, pair.post, full_region(ws), &eps_used);
     EXPECT_EQ(s, Status::ok) << to_string(s);
-    if (std::getenv("EXP_DBG")) {
-      double sr = 0;
-      int nr = 0, low = 0;
-      for (float v : ws.correlation.data) {
-        if (std::isfinite(v)) {
-          sr += v;
-          ++nr;
-          low += v < 0.6f;
-        }
-      }
-      std::printf("DBG prestretch %.5f mean rho %.3f found %d/%zu low %d\n", eps_used, sr / nr, nr,
-                  ws.correlation.size(), low);
-      const int u = ws.strain.lines / 2;
-      for (int j = 0; j < ws.strain.samples; j += 4)
-        std::printf("%.4f ", ws.strain.at(u, j));
-      std::printf("\n");
-    }
     const double margin_m = kernel_half_span_samples(ws.grid()) * pair.pre.geometry.axial_resolution_m;
     const Figures f = score(ws.strain, pair, c.mo, margin_m);
     (method == Method::plain ? out.plain : out.robust) = f;
@@ -221,6 +189,19 @@ TEST(RealDataLinear, OnePercent25dB) {
   EXPECT_NEAR(b.lateral_centre, c.mo.lateral_shift_m / c.rp.geometry.scan_line_pitch, 0.5);
   EXPECT_NEAR(b.lateral_slope, c.mo.poisson * c.mo.background_strain,
               0.5 * c.mo.poisson * c.mo.background_strain);
+}
+
+// Without lateral motion the plain NCC is usable; the robust method still wins on noise.
+TEST(RealDataLinear, OnePercentNoLateralMotion) {
+  header();
+  Case c = linear_case(0.01, 0.0, 505);
+  c.mo.poisson = 0.0;
+  c.label = "linear 1 %, 25 dB, no lateral motion";
+  const auto pair = test::make_realistic_pair(c.rp, c.mo);
+  const Both b = run_both(c, pair);
+  EXPECT_GE(b.robust.cnr_db, b.plain.cnr_db);
+  EXPECT_GE(b.robust.snre, b.plain.snre);
+  EXPECT_NEAR(b.lateral_centre, 0.0, 0.5);
 }
 
 TEST(RealDataConvex, OnePercent25dB) {

@@ -45,6 +45,9 @@ TEST(SessionConfig, PaperScenarioLoadsWithItsStatedValues) {
   EXPECT_EQ(c.handler_stops_s().size(), 9u);
   EXPECT_TRUE(fs::exists(c.robot.urdf)) << c.robot.urdf; // resolved next to the scenario
   EXPECT_EQ(c.elasto.sequence.pairing, elasto::Pairing::band);
+  EXPECT_EQ(c.elasto.estimator.method, elasto::Method::plain); // the paper scenario keeps the plain NCC
+  EXPECT_EQ(runtime::load_session_config(kScenario, {{"elasto.method", "robust"}}).elasto.estimator.method,
+            elasto::Method::robust);
   EXPECT_EQ(c.world.probe.samples, 5120);
   EXPECT_TRUE(c.faults.empty());
   // The session ends after the last repetition.
@@ -85,6 +88,7 @@ TEST(SessionConfig, BadValuesNameTheFileTheKeyAndWhatIsExpected) {
            Case{"control.wrong", "1", "control.wrong"},
            Case{"wrong_section", "1", "one of the keys"},
            Case{"elasto.pairing", "best", "one of: consecutive, band, persistence"},
+           Case{"elasto.method", "fancy", "one of: plain, robust"},
            Case{"operator.haptic_path.positions", "2", "operator.haptic_path.positions"},
            Case{"operator.haptic_button_s", "5", "operator.haptic_button_s"},
            Case{"operator.handler_segments", "[{start_s: 20, end_s: 19}]", "end_s"},

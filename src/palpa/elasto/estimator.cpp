@@ -118,6 +118,10 @@ const char* to_string(Status s) noexcept {
   return "unknown status";
 }
 
+const char* to_string(Method m) noexcept {
+  return m == Method::robust ? "robust" : "plain";
+}
+
 Grid Grid::make(const EstimatorParams& p, const io::ProbeGeometry& geo, int samples) {
   const double ar = geo.axial_resolution_m;
   if (!(ar > 0.0) || !std::isfinite(ar)) {

@@ -86,7 +86,7 @@ struct EstimatorParams {
   double regularisation_lateral = 20.0;     ///< alpha_l, continuity weight across lines, [0, 1e4]
   double regularisation_curvature = 1500.0; ///< alpha_c, weight of second differences along a line, [0, 1e6]
   double robust_scale_samples = 1.0;        ///< tau, Cauchy scale of the data term, samples, > 0
-  int robust_iterations = 3;                ///< IRLS reweightings, [1, 10]
+  int robust_iterations = 2;                ///< IRLS reweightings, [1, 10]
   int relaxation_sweeps = 2;                ///< symmetric line-relaxation sweeps per reweighting, [1, 10]
   double robust_min_correlation = 0.3;      ///< NCC peaks below carry no weight, [-1, 1)
 };
@@ -135,6 +135,8 @@ enum class Status : std::uint8_t {
   lateral_out_of_range,    ///< Method::robust: max_lateral_lines differs from the workspace's
 };
 [[nodiscard]] const char* to_string(Status s) noexcept;
+/// "plain" or "robust" (the names of the CLI's --method and the YAML key elasto.method).
+[[nodiscard]] const char* to_string(Method m) noexcept;
 
 /// Every intermediate and output of estimate(); sized once for a frame of
 /// `lines` x `samples` with geometry `geometry`.

@@ -17,7 +17,7 @@ constexpr float kMaxRho = 0.995f;          // caps the data weight rho^2 / (1 - 
 constexpr float kTiny = 1e-4f;             // ties a region without data to the mean strain
 constexpr int kOuterLateralRange = 2;      // +- lines searched on the outer lines around L_c
 constexpr int kMinLinesForSlope = 24;      // regions with fewer lines get a rigid lateral shift
-constexpr int kLateralTrackedWindows = 48; // windows tracked per lateral offset (about)
+constexpr int kLateralTrackedWindows = 24; // windows tracked per lateral offset (about)
 constexpr double kPrestretchOutlier = 2.0; // samples: residuals beyond are dropped in the refit
 
 std::size_t idx(int i) {
@@ -157,8 +157,12 @@ LateralFit lateral_search(const EstimatorParams& p, Workspace& ws, const Frame& 
   l_lo = std::max({l_lo, -u, -ws.max_lateral_lines()});
   l_hi = std::min({l_hi, lines - 1 - u, ws.max_lateral_lines()});
   const float* x = load_pre(ws, f, u);
-  int best = l_lo;
-  for (int l = l_lo; l <= l_hi; ++l) {
+  // Mean peak NCC of offset l (computed once; NaN = not yet).
+  auto eval = [&](int l) {
+    float& sc = score[l + kMaxLateralLines];
+    if (!std::isnan(sc)) {
+      return sc;
+    }
     const float* y = load_post(ws, f, u + l, stretch);
     const Tracker tr{x, y, g.window_samples, g.max_lag_samples, p.max_guided_steps, ws.wide_ncc.data()};
     double sum = 0.0;
@@ -175,12 +179,38 @@ LateralFit lateral_search(const EstimatorParams& p, Workspace& ws, const Frame& 
         cur[i] = ok ? static_cast<float>(pk.lag + cosine_offset(pk.cm, pk.c0, pk.cp)) : kNaN;
       }
     }
-    score[l + kMaxLateralLines] = static_cast<float>(sum / n_track);
-    if (l == l_lo || score[l + kMaxLateralLines] > score[best + kMaxLateralLines]) {
+    sc = static_cast<float>(sum / n_track);
+    return sc;
+  };
+  std::fill(score, score + 2 * kMaxLateralLines + 1, kNaN);
+  // Coarse to fine: every second offset (the score is as wide as the beam, several lines),
+  // then the neighbours of the best until the best has both neighbours evaluated.
+  int best = l_lo;
+  float best_score = -2.0f;
+  auto consider = [&](int l) {
+    if (l < l_lo || l > l_hi) {
+      return;
+    }
+    const bool fresh = std::isnan(score[l + kMaxLateralLines]);
+    const float sc = eval(l);
+    if (sc > best_score) {
+      best_score = sc;
       best = l;
-      if (cur != nullptr) {
+      if (fresh && cur != nullptr) {
         std::copy(cur, cur + n_track, lags);
       }
+    }
+  };
+  for (int l = l_lo; l <= l_hi; l += 2) {
+    consider(l);
+  }
+  consider(l_hi);
+  for (int guard = 0; guard <= 2 * kMaxLateralLines; ++guard) {
+    const int b0 = best;
+    consider(b0 - 1);
+    consider(b0 + 1);
+    if (best == b0) {
+      break;
     }
   }
   LateralFit fit;
@@ -207,7 +237,7 @@ double line_strain(const Grid& g, const float* lags, int count, double stretch) 
       if (std::isnan(lags[i])) {
         continue;
       }
-      const double z = lags[count + i] * g.step_samples + g.window_centre0;
+      const double z = static_cast<double>(lags[count + i]) * g.step_samples + g.window_centre0;
       const double d = (z + lags[i]) * stretch - z;
       if (pass == 1 && std::abs(d - (icpt + slope * z)) > kPrestretchOutlier) {
         continue;

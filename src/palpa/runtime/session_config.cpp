@@ -132,10 +132,13 @@ void read_haptic(const YamlSection& top, SessionConfig& c) {
 
 void read_elasto(const YamlSection& top, SessionConfig& c) {
   const YamlSection s =
-      top.section("elasto", {"window_length_m", "window_overlap", "strain_kernel_length_m", "min_correlation",
-                             "pairing", "band_min_strain", "band_max_strain", "history_frames",
-                             "score_every_frames", "min_valid_fraction"});
+      top.section("elasto", {"method", "window_length_m", "window_overlap", "strain_kernel_length_m",
+                             "min_correlation", "pairing", "band_min_strain", "band_max_strain",
+                             "history_frames", "score_every_frames", "min_valid_fraction"});
   auto& e = c.elasto.estimator;
+  int method = static_cast<int>(e.method);
+  s.choice("method", method, {"plain", "robust"});
+  e.method = static_cast<elasto::Method>(method);
   s.real("window_length_m", e.window_length_m, 1e-4, 0.02);
   s.real("window_overlap", e.window_overlap, 0.0, 0.95);
   s.real("strain_kernel_length_m", e.strain_kernel_length_m, 1e-4, 0.05);
