@@ -99,6 +99,7 @@ haptic:                     # Virtuose 6D-like device, simulated hand
   motion_scale: 1.0
 
 elasto:
+  method: plain             # plain NCC in the loop (README: "Elastography estimators")
   window_length_m: 0.002
   window_overlap: 0.8
   strain_kernel_length_m: 0.003

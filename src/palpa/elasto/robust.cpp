@@ -182,7 +182,7 @@ LateralFit lateral_search(const EstimatorParams& p, Workspace& ws, const Frame& 
     sc = static_cast<float>(sum / n_track);
     return sc;
   };
-  std::fill(score, score + 2 * kMaxLateralLines + 1, kNaN);
+  std::fill(ws.rob_score.begin(), ws.rob_score.end(), kNaN);
   // Coarse to fine: every second offset (the score is as wide as the beam, several lines),
   // then the neighbours of the best until the best has both neighbours evaluated.
   int best = l_lo;
