@@ -1,5 +1,5 @@
 // Elastography benchmarks: full 128 x 7680 int16 pair -> strain map, a
-// 32-line x 1000-sample ROI, and the NCC kernel alone. Synthetic RF from
+// 32-line x 1000-sample ROI (plain NCC and Method::robust), and the NCC kernel alone. Synthetic RF from
 // tests/elasto/synthetic_rf.hpp (1 % uniform compression, 40 dB).
 // Run: build/bench/bench_elasto --benchmark_repetitions=5 --benchmark_format=json
 #include <benchmark/benchmark.h>
