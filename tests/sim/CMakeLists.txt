@@ -2,7 +2,7 @@ palpa_add_test(palpa_sim_device_tests SOURCES test_simulated_robot.cpp test_simu
   DEPS palpa::sim palpa::control palpa_test_support)
 # tests for the simulated world of issue 3 (phantom, FEM, RF, simulate-rf)
 palpa_add_test(test_sim_scenario SOURCES test_scenario.cpp DEPS palpa::sim)
-palpa_add_test(test_sim_fem SOURCES test_fem.cpp DEPS palpa::sim palpa_test_support)
+palpa_add_test(test_sim_contact SOURCES test_contact.cpp DEPS palpa::sim palpa_test_support)
 pkg_check_modules(PALPA_FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 palpa_add_test(test_sim_rf SOURCES test_rf.cpp DEPS palpa::sim palpa_test_support PkgConfig::PALPA_FFTW3)
 palpa_add_test(test_sim_cli SOURCES test_simulate_rf_cli.cpp DEPS palpa::io)

@@ -1,9 +1,9 @@
 # Simulated world: devices (robot, haptic, force sensor) and, for issue 3,
-# the phantom, the plane-strain FEM under the probe and the RF synthesis.
+# the phantom, its section under the probe (on palpa::mechanics) and the RF synthesis.
 palpa_add_library(sim
   SOURCES simulated_robot.cpp simulated_haptic.cpp simulated_force_sensor.cpp
-          phantom.cpp scenario.cpp fem.cpp contact.cpp rf.cpp scanner.cpp
-  DEPS palpa::util palpa::hw palpa::kinematics palpa::geometry palpa::io Eigen3::Eigen yaml-cpp fmt::fmt)
+          phantom.cpp scenario.cpp contact.cpp rf.cpp scanner.cpp
+  DEPS palpa::util palpa::mechanics palpa::hw palpa::kinematics palpa::geometry palpa::io Eigen3::Eigen yaml-cpp fmt::fmt)
 # The per-scatterer loop of rf.cpp vectorises only without errno on sqrt and
 # without FP-trap semantics on float->int conversions (no traps are enabled).
 set_source_files_properties(rf.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")

@@ -1,21 +1,13 @@
 #include "palpa/sim/contact.hpp"
 
-#include <Eigen/SparseCholesky>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 
-#include <Eigen/Cholesky>
 #include <fmt/format.h>
 
 namespace palpa::sim {
-namespace {
-
-constexpr double no_event = std::numeric_limits<double>::infinity();
-
-} // namespace
 
 CrossSection section_for(const Phantom& phantom, const Eigen::Isometry3d& ph_M_cp) {
   const Eigen::Vector3d apex_ph = ph_M_cp.translation();
@@ -89,68 +81,16 @@ std::vector<double> section_moduli(const Phantom& phantom, const CrossSection& s
   return e;
 }
 
-int ContactSolution::interval(double d_m) const noexcept {
-  // d_start is sorted; the interval is the last start <= d.
-  const auto it = std::upper_bound(d_start_m.begin(), d_start_m.end(), d_m);
-  return static_cast<int>(it - d_start_m.begin()) - 1;
+mechanics::ConvexProbe convex_probe(const ProbeParams& probe) noexcept {
+  mechanics::ConvexProbe c;
+  c.radius_m = probe.radius_m;
+  c.half_aperture_rad = probe.half_aperture_rad();
+  c.elevation_contact_width_m = probe.elevation_contact_width_m;
+  return c;
 }
-
-double ContactSolution::line_load_n_per_m(double d_m) const noexcept {
-  const int k = interval(d_m);
-  if (k < 0) {
-    return 0.0;
-  }
-  const auto kk = static_cast<std::size_t>(k);
-  return load_slope_n_per_m2[kk] * d_m + load_offset_n_per_m[kk]; // P = a d + b
-}
-
-void ContactSolution::displacement(double d_m, Eigen::Ref<Eigen::VectorXd> u) const noexcept {
-  if (u.size() != mesh.dofs()) {
-    return;
-  }
-  u.setZero();
-  const int k = interval(d_m);
-  if (k < 0) {
-    return;
-  }
-  for (Eigen::Index c = 0; c < unit_fields.cols(); ++c) {
-    const double uc = uc_slope(c, k) * d_m + uc_offset(c, k); // u_C(d) = A d + B
-    if (uc != 0.0) {
-      u.noalias() += uc * unit_fields.col(c); // u = U u_C
-    }
-  }
-}
-
-struct ContactSolver::Impl {
-  // Mesh the pattern below was built for.
-  int nx = -1;
-  int ny = -1;
-  double nu = -1.0;
-  double hx = 0.0;
-  double hy = 0.0;
-  int nc = 0;
-  int ni = 0;
-  std::vector<int> cls; // per dof: -1 fixed, 0 interior, 1 contact candidate
-  std::vector<int> idx; // per dof: index among interior dofs or candidates
-  std::vector<int> cand_dof;
-  std::vector<double> cand_x;
-  std::vector<double> cand_gap;
-  Matrix8 ku = Matrix8::Zero();
-  std::vector<int> slot; // per (element, a, b): position in k_ii's values, -1 if not II
-  SparseMatrix k_ii;
-  Eigen::SimplicialLDLT<SparseMatrix> ldlt;
-  Eigen::MatrixXd k_ic;
-  Eigen::MatrixXd k_cc;
-  Eigen::MatrixXd x; // K_II⁻¹ K_IC
-  std::uint64_t solves = 0;
-};
 
 ContactSolver::ContactSolver(const ProbeParams& probe, const FemParams& fem)
-    : probe_(probe), fem_(fem), impl_(new Impl) {}
-
-ContactSolver::~ContactSolver() {
-  delete impl_;
-}
+    : fem_(fem), solver_(convex_probe(probe)) {}
 
 void ContactSolver::solve(const Phantom& phantom, const Eigen::Isometry3d& ph_M_cp, ContactSolution& out) {
   const CrossSection section = section_for(phantom, ph_M_cp);
@@ -163,267 +103,7 @@ void ContactSolver::solve(const Phantom& phantom, const Eigen::Isometry3d& ph_M_
 
 void ContactSolver::solve(const Mesh& mesh, const std::vector<double>& modulus_pa, double nu,
                           ContactSolution& out) {
-  if (modulus_pa.size() != static_cast<std::size_t>(mesh.elements())) {
-    throw std::invalid_argument(
-        fmt::format("ContactSolver: {} moduli for {} elements", modulus_pa.size(), mesh.elements()));
-  }
-  Impl& w = *impl_;
-  const int ndof = mesh.dofs();
-  // 1. Candidate contact nodes: surface nodes under the transducer face.
-  const double r = probe_.radius_m;
-  const double face_half_width_m = r * std::sin(probe_.half_aperture_rad());
-  std::vector<int> cand_dof;
-  std::vector<double> cand_x;
-  std::vector<double> cand_gap;
-  for (int i = 0; i <= mesh.nx; ++i) {
-    const double x = mesh.node_x(i);
-    if (std::abs(x) <= face_half_width_m) {
-      cand_dof.push_back(2 * mesh.node(i, 0) + 1);
-      cand_x.push_back(x);
-      cand_gap.push_back(r - std::sqrt(r * r - x * x)); // g = R - sqrt(R² - x²)
-    }
-  }
-  const int nc = static_cast<int>(cand_dof.size());
-  if (nc == 0) {
-    throw std::runtime_error("ContactSolver: no surface node under the probe face");
-  }
-  // The pattern (dof classes, K_II structure, symbolic factor) depends on the
-  // mesh size and on which surface nodes are candidates; reuse it if equal.
-  const bool reuse = w.nx == mesh.nx && w.ny == mesh.ny && w.cand_dof == cand_dof;
-  if (!reuse) {
-    // 2. Dof classes: bottom fixed (-1), candidates C (index in C), interior I.
-    w.cls.assign(static_cast<std::size_t>(ndof), 0);
-    w.idx.assign(static_cast<std::size_t>(ndof), -1);
-    for (int i = 0; i <= mesh.nx; ++i) {
-      const int n = mesh.node(i, mesh.ny);
-      w.cls[2 * static_cast<std::size_t>(n)] = -1;
-      w.cls[2 * static_cast<std::size_t>(n) + 1] = -1;
-    }
-    for (int c = 0; c < nc; ++c) {
-      w.cls[static_cast<std::size_t>(cand_dof[static_cast<std::size_t>(c)])] = 1;
-      w.idx[static_cast<std::size_t>(cand_dof[static_cast<std::size_t>(c)])] = c;
-    }
-    w.ni = 0;
-    for (int d = 0; d < ndof; ++d) {
-      if (w.cls[static_cast<std::size_t>(d)] == 0) {
-        w.idx[static_cast<std::size_t>(d)] = w.ni++;
-      }
-    }
-    // Sparsity pattern of K_II from the element connectivity, then the slot
-    // of every (element, a, b) entry in its value array.
-    std::vector<Eigen::Triplet<double>> t;
-    t.reserve(static_cast<std::size_t>(mesh.elements()) * 64);
-    for (int ey = 0; ey < mesh.ny; ++ey) {
-      for (int ex = 0; ex < mesh.nx; ++ex) {
-        const auto d = element_dofs(mesh, ex, ey);
-        for (int a = 0; a < 8; ++a) {
-          for (int b = 0; b < 8; ++b) {
-            if (w.cls[static_cast<std::size_t>(d[a])] == 0 && w.cls[static_cast<std::size_t>(d[b])] == 0) {
-              t.emplace_back(w.idx[static_cast<std::size_t>(d[a])], w.idx[static_cast<std::size_t>(d[b])],
-                             1.0);
-            }
-          }
-        }
-      }
-    }
-    w.k_ii.resize(w.ni, w.ni);
-    w.k_ii.setFromTriplets(t.begin(), t.end());
-    w.k_ii.makeCompressed();
-    w.slot.assign(static_cast<std::size_t>(mesh.elements()) * 64, -1);
-    for (int ey = 0; ey < mesh.ny; ++ey) {
-      for (int ex = 0; ex < mesh.nx; ++ex) {
-        const auto d = element_dofs(mesh, ex, ey);
-        for (int a = 0; a < 8; ++a) {
-          for (int b = 0; b < 8; ++b) {
-            if (w.cls[static_cast<std::size_t>(d[a])] == 0 && w.cls[static_cast<std::size_t>(d[b])] == 0) {
-              const double* p = &w.k_ii.coeffRef(w.idx[static_cast<std::size_t>(d[a])],
-                                                 w.idx[static_cast<std::size_t>(d[b])]);
-              w.slot[static_cast<std::size_t>(ey * mesh.nx + ex) * 64 + static_cast<std::size_t>(a * 8 + b)] =
-                  static_cast<int>(p - w.k_ii.valuePtr());
-            }
-          }
-        }
-      }
-    }
-    w.ldlt.analyzePattern(w.k_ii);
-    w.nx = mesh.nx;
-    w.ny = mesh.ny;
-    w.cand_dof = cand_dof;
-    w.nc = nc;
-  }
-  if (w.nu != nu || w.hx != mesh.hx() || w.hy != mesh.hy()) {
-    w.ku = q4_unit_stiffness(mesh.hx(), mesh.hy(), nu);
-    w.nu = nu;
-    w.hx = mesh.hx();
-    w.hy = mesh.hy();
-  }
-
-  // 3. Values of K_II (sparse), K_IC and K_CC (dense): K_e = E_e K_unit.
-  std::fill(w.k_ii.valuePtr(), w.k_ii.valuePtr() + w.k_ii.nonZeros(), 0.0);
-  w.k_ic.setZero(w.ni, nc);
-  w.k_cc.setZero(nc, nc);
-  for (int ey = 0; ey < mesh.ny; ++ey) {
-    for (int ex = 0; ex < mesh.nx; ++ex) {
-      const int el = ey * mesh.nx + ex;
-      const double e = modulus_pa[static_cast<std::size_t>(el)];
-      const auto d = element_dofs(mesh, ex, ey);
-      for (int a = 0; a < 8; ++a) {
-        const int ca = w.cls[static_cast<std::size_t>(d[a])];
-        const int ia = w.idx[static_cast<std::size_t>(d[a])];
-        for (int b = 0; b < 8; ++b) {
-          const int cb = w.cls[static_cast<std::size_t>(d[b])];
-          const int ib = w.idx[static_cast<std::size_t>(d[b])];
-          const double v = e * w.ku(a, b);
-          if (ca == 0 && cb == 0) {
-            w.k_ii.valuePtr()[w.slot[static_cast<std::size_t>(el) * 64 +
-                                     static_cast<std::size_t>(a * 8 + b)]] += v;
-          } else if (ca == 0 && cb == 1) {
-            w.k_ic(ia, ib) += v;
-          } else if (ca == 1 && cb == 1) {
-            w.k_cc(ia, ib) += v;
-          }
-        }
-      }
-    }
-  }
-  w.ldlt.factorize(w.k_ii);
-  if (w.ldlt.info() != Eigen::Success) {
-    throw std::runtime_error("ContactSolver: K_II factorisation failed");
-  }
-  const std::vector<int>& cls = w.cls;
-  const std::vector<int>& idx = w.idx;
-  const Eigen::MatrixXd& k_ic = w.k_ic;
-  const Eigen::MatrixXd& k_cc = w.k_cc;
-  auto& ldlt = w.ldlt;
-  constexpr int interior = 0;
-  constexpr int contact = 1;
-
-  // 4. X = K_II⁻¹ K_IC; condensed stiffness K* = K_CC - K_ICᵀ X; unit fields U.
-  w.x.resize(w.ni, nc);
-  w.x = ldlt.solve(k_ic);
-  const Eigen::MatrixXd& x = w.x;
-  Eigen::MatrixXd k_star = k_cc - k_ic.transpose() * x;
-  k_star = 0.5 * (k_star + k_star.transpose()).eval(); // symmetric up to round-off
-  out.unit_fields.setZero(ndof, nc);
-  for (int d = 0; d < ndof; ++d) {
-    const auto ds = static_cast<std::size_t>(d);
-    if (cls[ds] == interior) {
-      out.unit_fields.row(d) = -x.row(idx[ds]); // u_I = -K_II⁻¹ K_IC u_C
-    } else if (cls[ds] == contact) {
-      out.unit_fields(d, idx[ds]) = 1.0;
-    }
-  }
-
-  // 5. Event-driven contact set: intervals of affine P(d) and u_C(d).
-  out.d_start_m.clear();
-  out.load_slope_n_per_m2.clear();
-  out.load_offset_n_per_m.clear();
-  out.contact_count.clear();
-  std::vector<Eigen::VectorXd> cols_a;
-  std::vector<Eigen::VectorXd> cols_b;
-  std::vector<char> active(static_cast<std::size_t>(nc), 0);
-  const Eigen::Map<const Eigen::VectorXd> gap(cand_gap.data(), nc);
-  out.tensile_nodes = 0;
-  // The first node touches at d = min g.
-  int first = 0;
-  for (int c = 1; c < nc; ++c) {
-    first = cand_gap[static_cast<std::size_t>(c)] < cand_gap[static_cast<std::size_t>(first)] ? c : first;
-  }
-  double d_cur = cand_gap[static_cast<std::size_t>(first)];
-  active[static_cast<std::size_t>(first)] = 1;
-  for (int n_active = 1; n_active <= nc; ++n_active) {
-    std::vector<int> s_idx;
-    std::vector<int> f_idx;
-    for (int c = 0; c < nc; ++c) {
-      (active[static_cast<std::size_t>(c)] ? s_idx : f_idx).push_back(c);
-    }
-    const auto ns = static_cast<Eigen::Index>(s_idx.size());
-    const auto nf = static_cast<Eigen::Index>(f_idx.size());
-    Eigen::VectorXd a = Eigen::VectorXd::Zero(nc); // u_C = a d + b
-    Eigen::VectorXd b = Eigen::VectorXd::Zero(nc);
-    for (Eigen::Index i = 0; i < ns; ++i) {
-      a[s_idx[static_cast<std::size_t>(i)]] = 1.0; // u_S = d - g_S
-      b[s_idx[static_cast<std::size_t>(i)]] = -gap[s_idx[static_cast<std::size_t>(i)]];
-    }
-    if (nf > 0) {
-      Eigen::MatrixXd k_ff(nf, nf);
-      Eigen::MatrixXd k_fs(nf, ns);
-      for (Eigen::Index i = 0; i < nf; ++i) {
-        for (Eigen::Index j = 0; j < nf; ++j) {
-          k_ff(i, j) = k_star(f_idx[static_cast<std::size_t>(i)], f_idx[static_cast<std::size_t>(j)]);
-        }
-        for (Eigen::Index j = 0; j < ns; ++j) {
-          k_fs(i, j) = k_star(f_idx[static_cast<std::size_t>(i)], s_idx[static_cast<std::size_t>(j)]);
-        }
-      }
-      Eigen::VectorXd a_s(ns);
-      Eigen::VectorXd b_s(ns);
-      for (Eigen::Index j = 0; j < ns; ++j) {
-        a_s[j] = a[s_idx[static_cast<std::size_t>(j)]];
-        b_s[j] = b[s_idx[static_cast<std::size_t>(j)]];
-      }
-      const Eigen::LDLT<Eigen::MatrixXd> kff_ldlt(k_ff);
-      const Eigen::VectorXd a_f = -kff_ldlt.solve(k_fs * a_s); // u_F = -K*_FF⁻¹ K*_FS u_S
-      const Eigen::VectorXd b_f = -kff_ldlt.solve(k_fs * b_s);
-      for (Eigen::Index i = 0; i < nf; ++i) {
-        a[f_idx[static_cast<std::size_t>(i)]] = a_f[i];
-        b[f_idx[static_cast<std::size_t>(i)]] = b_f[i];
-      }
-    }
-    // Reactions f = K* u_C = (K* a) d + K* b; the load is their sum over S.
-    const Eigen::VectorXd fa = k_star * a;
-    const Eigen::VectorXd fb = k_star * b;
-    double slope = 0.0;
-    double offset = 0.0;
-    for (const int c : s_idx) {
-      slope += fa[c];
-      offset += fb[c];
-    }
-    // Next event: free node j closes its gap u_j - (d - g_j) = (a_j - 1) d +
-    // b_j + g_j.
-    double d_next = no_event;
-    int next = -1;
-    for (const int j : f_idx) {
-      if (a[j] < 1.0) {
-        const double dj = std::max(d_cur, (b[j] + gap[j]) / (1.0 - a[j]));
-        if (dj < d_next) {
-          d_next = dj;
-          next = j;
-        }
-      }
-    }
-    // Diagnostics: an active node whose reaction would be tensile at the
-    // interval's end.
-    if (std::isfinite(d_next)) {
-      for (const int c : s_idx) {
-        out.tensile_nodes += (fa[c] * d_next + fb[c] < 0.0) ? 1 : 0;
-      }
-    }
-    out.d_start_m.push_back(d_cur);
-    out.load_slope_n_per_m2.push_back(slope);
-    out.load_offset_n_per_m.push_back(offset);
-    out.contact_count.push_back(static_cast<int>(ns));
-    cols_a.push_back(a);
-    cols_b.push_back(b);
-    if (next < 0) {
-      break;
-    }
-    active[static_cast<std::size_t>(next)] = 1;
-    d_cur = d_next;
-  }
-  const auto n_int = static_cast<Eigen::Index>(cols_a.size());
-  out.uc_slope.resize(nc, n_int);
-  out.uc_offset.resize(nc, n_int);
-  for (Eigen::Index kk = 0; kk < n_int; ++kk) {
-    out.uc_slope.col(kk) = cols_a[static_cast<std::size_t>(kk)];
-    out.uc_offset.col(kk) = cols_b[static_cast<std::size_t>(kk)];
-  }
-  out.mesh = mesh;
-  out.elevation_width_m = probe_.elevation_contact_width_m;
-  out.candidate_dof = std::move(cand_dof);
-  out.candidate_x_m = std::move(cand_x);
-  out.candidate_gap_m = std::move(cand_gap);
-  out.serial = ++impl_->solves;
+  solver_.solve(mesh, modulus_pa, nu, out);
 }
 
 void solve_contact(const Mesh& mesh, const std::vector<double>& modulus_pa, double nu,
@@ -462,7 +142,7 @@ void axial_strain_map(const ContactSolution& s, const ProbeParams& probe, const 
       float v = std::numeric_limits<float>::quiet_NaN();
       if (p_pl.y() >= 0.0 && p_pl.y() <= s.mesh.depth_m && p_pl.x() >= s.mesh.x0_m &&
           p_pl.x() <= s.mesh.x0_m + s.mesh.width_m) {
-        const Eigen::Vector3d e = strain_at(s.mesh, ws.u2, p_pl.x(), p_pl.y());
+        const Eigen::Vector3d e = mechanics::strain_at(s.mesh, ws.u2, p_pl.x(), p_pl.y());
         // ε_axial = nᵀ ε n = nx² εxx + ny² εyy + nx ny γxy, reported with
         // elastography's sign (compression positive): −nᵀ ε n.
         v = static_cast<float>(

@@ -1,4 +1,4 @@
-#include "palpa/sim/fem.hpp"
+#include "palpa/mechanics/fem.hpp"
 
 #include <Eigen/SparseCholesky>
 
@@ -8,7 +8,7 @@
 
 #include <fmt/format.h>
 
-namespace palpa::sim {
+namespace palpa::mechanics {
 namespace {
 
 // 2x2 Gauss-Legendre points on [-1, 1] (weights 1).
@@ -218,4 +218,4 @@ Eigen::Vector2d displacement_at(const Mesh& m, const Eigen::VectorXd& u, double 
   return r;
 }
 
-} // namespace palpa::sim
+} // namespace palpa::mechanics

@@ -32,7 +32,7 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
-namespace palpa::sim {
+namespace palpa::mechanics {
 
 /// Structured rectangular mesh of nx x ny Q4 elements.
 struct Mesh {
@@ -95,4 +95,4 @@ struct DirichletSolution {
 [[nodiscard]] Eigen::Vector2d displacement_at(const Mesh& mesh, const Eigen::VectorXd& u, double x_m,
                                               double y_m) noexcept;
 
-} // namespace palpa::sim
+} // namespace palpa::mechanics

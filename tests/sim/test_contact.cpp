@@ -1,6 +1,7 @@
-// Plane-strain FEM and probe contact (issue 3 validation): closed forms for a
-// homogeneous block and a stiff circular inclusion, a direct-solve oracle for
-// the condensed contact, mesh convergence and monotonicity of the force.
+// The probe contact on the phantom's section (issue 3 validation): a
+// direct-solve oracle for the condensed contact, mesh convergence and
+// monotonicity of the force, the true strain map, the section cache. The
+// FEM's closed-form tests are in tests/mechanics/test_fem.cpp.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -10,174 +11,20 @@
 
 #include "alloc_counter.hpp"
 #include "palpa/sim/contact.hpp"
-#include "palpa/sim/fem.hpp"
 #include "palpa/sim/scenario.hpp"
 #include "palpa/sim/triple_buffer.hpp"
 
 namespace palpa::sim {
 namespace {
 
+using mechanics::assemble_stiffness;
+using mechanics::solve_dirichlet;
+
 Eigen::Isometry3d probe_at(double lateral_m, double indentation_m, double yaw_rad = 0.0) {
   Eigen::Isometry3d ph_M_cp = Eigen::Isometry3d::Identity();
   ph_M_cp.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
   ph_M_cp.translation() = Eigen::Vector3d(lateral_m, indentation_m, 0.0);
   return ph_M_cp;
-}
-
-// Homogeneous block, top pushed down uniformly by d (frictionless), bottom on
-// rollers: uniaxial plane-strain compression. Closed form: εyy = -d/H,
-// εxx = ν/(1-ν) d/H, σyy = E/(1-ν²) εyy, load per unit thickness P = |σyy| W.
-void check_uniform_compression(double nu) {
-  const double e_pa = 25e3;
-  const double w = 0.04;
-  const double h = 0.03;
-  const double d = 1e-4;
-  const Mesh m = make_mesh(0.0, w, h, 0.0025);
-  const std::vector<double> e(static_cast<std::size_t>(m.elements()), e_pa);
-  const SparseMatrix k = assemble_stiffness(m, e, nu);
-  std::vector<int> dofs;
-  std::vector<double> vals;
-  for (int i = 0; i <= m.nx; ++i) {
-    dofs.push_back(2 * m.node(i, 0) + 1); // top: uy = d (downward)
-    vals.push_back(d);
-    dofs.push_back(2 * m.node(i, m.ny) + 1); // bottom: uy = 0 (rollers)
-    vals.push_back(0.0);
-  }
-  dofs.push_back(2 * m.node(0, m.ny)); // one ux fixed: no rigid sliding
-  vals.push_back(0.0);
-  const auto s = solve_dirichlet(k, Eigen::VectorXd::Zero(m.dofs()), dofs, vals);
-  double max_err = 0.0;
-  for (int j = 0; j <= m.ny; ++j) {
-    for (int i = 0; i <= m.nx; ++i) {
-      const double ux = nu / (1.0 - nu) * d / h * m.node_x(i);
-      const double uy = d * (1.0 - m.node_y(j) / h);
-      max_err = std::max(max_err, std::abs(s.u[2 * m.node(i, j)] - ux));
-      max_err = std::max(max_err, std::abs(s.u[2 * m.node(i, j) + 1] - uy));
-    }
-  }
-  EXPECT_LT(max_err, 1e-10 * d) << "nu " << nu;
-  double load = 0.0;
-  for (int i = 0; i <= m.nx; ++i) {
-    load += s.reaction[2 * m.node(i, 0) + 1];
-  }
-  const double expected = e_pa / (1.0 - nu * nu) * d / h * w;
-  EXPECT_NEAR(load, expected, 1e-9 * expected) << "nu " << nu;
-  const Eigen::Vector3d eps = strain_at(m, s.u, 0.013, 0.017);
-  EXPECT_NEAR(eps[1], -d / h, 1e-9 * d / h);
-  EXPECT_NEAR(eps[0], nu / (1.0 - nu) * d / h, 1e-9 * d / h);
-}
-
-TEST(Fem, HomogeneousUniformCompressionMatchesClosedForm) {
-  check_uniform_compression(0.3);
-  check_uniform_compression(0.495);
-}
-
-// A stiff circular inclusion (radius a, E1 = 4 E) in a large square under
-// uniaxial stress S along y, plane strain, ν = 0.495 in both. The interior
-// strain is uniform (Eshelby 1957; Muskhelishvili / Hardiman 1954 for the
-// circle): with the plane-strain area modulus K = λ + μ and κ = 3 - 4ν,
-//   areal strain      e_in / e_inf = (K + μ) / (K1 + μ)            (Lamé),
-//   deviatoric strain d_in / d_inf = (κ + 1) μ / (μ + κ μ1),
-// and εyy = (e + d) / 2, εxx = (e - d) / 2, e_inf = S / (2K), d_inf = S / (2μ).
-struct InclusionResult {
-  double ratio_expected, ratio_fem, eyy_inf, fem_far;
-};
-InclusionResult inclusion_case(double nu, double h_over_a, double l_over_a, int sub, bool selective = true) {
-  const double e0 = 25e3;
-  const double e1 = 4.0 * e0;
-  const double a = 0.005;
-  const double l = l_over_a * a;
-  const double s_pa = 100.0;
-  // Quarter model by symmetry: x in [0, L/2] (ux = 0 on x = 0), y in
-  // [0, L/2] (uy = 0 on y = L/2, the plane through the inclusion centre).
-  const Mesh m = make_mesh(0.0, 0.5 * l, 0.5 * l, a * h_over_a);
-  const double cx = 0.0;
-  const double cy = 0.5 * l;
-  std::vector<double> e(static_cast<std::size_t>(m.elements()));
-  for (int ey = 0; ey < m.ny; ++ey) {
-    for (int ex = 0; ex < m.nx; ++ex) {
-      double sum = 0.0;
-      for (int p = 0; p < sub; ++p) {
-        for (int q = 0; q < sub; ++q) {
-          const double x = m.node_x(ex) + (p + 0.5) / sub * m.hx();
-          const double y = m.node_y(ey) + (q + 0.5) / sub * m.hy();
-          sum += std::hypot(x - cx, y - cy) <= a ? e1 : e0;
-        }
-      }
-      e[static_cast<std::size_t>(ey * m.nx + ex)] = sum / (sub * sub);
-    }
-  }
-  const SparseMatrix k = assemble_stiffness(m, e, nu, selective);
-  // Uniform traction S (compressive: pushes the top down, +y) as consistent
-  // nodal forces.
-  Eigen::VectorXd f = Eigen::VectorXd::Zero(m.dofs());
-  for (int i = 0; i <= m.nx; ++i) {
-    const double share = (i == 0 || i == m.nx) ? 0.5 : 1.0;
-    f[2 * m.node(i, 0) + 1] = s_pa * m.hx() * share;
-  }
-  std::vector<int> dofs;
-  std::vector<double> vals;
-  for (int i = 0; i <= m.nx; ++i) {
-    dofs.push_back(2 * m.node(i, m.ny) + 1);
-    vals.push_back(0.0);
-  }
-  for (int j = 0; j <= m.ny; ++j) {
-    dofs.push_back(2 * m.node(0, j));
-    vals.push_back(0.0);
-  }
-  const auto sol = solve_dirichlet(k, f, dofs, vals);
-
-  const auto lame = [&](double ee) {
-    const double lambda = ee * nu / ((1 + nu) * (1 - 2 * nu));
-    const double mu = ee / (2 * (1 + nu));
-    return std::pair{lambda + mu, mu};
-  };
-  const auto [k0, mu0] = lame(e0);
-  const auto [k1, mu1] = lame(e1);
-  const double kappa = 3.0 - 4.0 * nu;
-  // Far field (compression: S acts as -S in the tensile convention).
-  const double e_inf = -s_pa / (2.0 * k0);
-  const double d_inf = -s_pa / (2.0 * mu0);
-  const double e_in = e_inf * (k0 + mu0) / (k1 + mu0);
-  const double d_in = d_inf * (kappa + 1.0) * mu0 / (mu0 + kappa * mu1);
-  const double eyy_inf = 0.5 * (e_inf + d_inf);
-  const double eyy_in = 0.5 * (e_in + d_in);
-
-  // FEM: mean strain at points within a/2 of the centre, and far from it.
-  double sum_in = 0.0;
-  int n_in = 0;
-  for (double x = 0.0; x <= 0.5 * a; x += a / 16.0) {
-    for (double y = cy - 0.5 * a; y <= cy; y += a / 16.0) {
-      if (std::hypot(x, y - cy) <= 0.5 * a) {
-        sum_in += strain_at(m, sol.u, x, y)[1];
-        ++n_in;
-      }
-    }
-  }
-  const double fem_in = sum_in / n_in;
-  const double fem_far = strain_at(m, sol.u, 0.35 * l, cy - 0.5 * m.hy())[1];
-  const double ratio_expected = eyy_in / eyy_inf;
-  const double ratio_fem = fem_in / fem_far;
-  return {ratio_expected, ratio_fem, eyy_inf, fem_far};
-}
-
-TEST(Fem, StiffCircularInclusionInteriorStrainMatchesEshelby) {
-  // Quarter models with a/12 elements. The residual error is the finite
-  // square (free sides, decaying as (a/L)^2) and the staircase boundary.
-  const auto c3 = inclusion_case(0.3, 1.0 / 12, 20.0, 1);
-  std::printf("nu 0.3,   L=20a: eyy_in/eyy_inf analytic %.4f, FEM %.4f (far "
-              "%.4e vs %.4e)\n",
-              c3.ratio_expected, c3.ratio_fem, c3.fem_far, c3.eyy_inf);
-  EXPECT_NEAR(c3.ratio_fem, c3.ratio_expected, 0.02 * c3.ratio_expected);
-  const auto c5s = inclusion_case(0.495, 1.0 / 12, 20.0, 1);
-  const auto c5 = inclusion_case(0.495, 1.0 / 12, 30.0, 1);
-  std::printf("nu 0.495, L=20a: analytic %.4f, FEM %.4f; L=30a: FEM %.4f (far "
-              "%.4e vs %.4e)\n",
-              c5.ratio_expected, c5s.ratio_fem, c5.ratio_fem, c5.fem_far, c5.eyy_inf);
-  EXPECT_LT(std::abs(c5.ratio_fem - c5.ratio_expected),
-            std::abs(c5s.ratio_fem - c5s.ratio_expected)); // converges with the domain
-  EXPECT_NEAR(c5.ratio_fem, c5.ratio_expected, 0.02 * c5.ratio_expected);
-  EXPECT_NEAR(c5.fem_far, c5.eyy_inf, 0.01 * std::abs(c5.eyy_inf));
 }
 
 // The condensed, event-driven contact solution equals a direct Dirichlet
