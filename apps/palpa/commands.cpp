@@ -9,6 +9,7 @@ void register_commands(CLI::App& app, CommandList& commands) {
   add_control_demo(app, commands);
   add_calibrate(app, commands);
   add_elasto(app, commands);
+  add_modulus(app, commands);
   add_sim(app, commands);
   add_simulate_rf(app, commands);
 }

@@ -32,6 +32,7 @@ void register_commands(CLI::App& app, CommandList& commands);
 void add_control_demo(CLI::App& app, CommandList& commands);
 void add_calibrate(CLI::App& app, CommandList& commands);
 void add_elasto(CLI::App& app, CommandList& commands);
+void add_modulus(CLI::App& app, CommandList& commands);
 void add_simulate_rf(CLI::App& app, CommandList& commands);
 void add_sim(CLI::App& app, CommandList& commands);
 

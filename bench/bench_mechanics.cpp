@@ -1,0 +1,84 @@
+// Benchmarks of the mechanics layer (issue 15): one modulus reconstruction
+// on the default imaging plane (scenarios/paper.yaml: 128 lines x 5120
+// samples, strain every 16 samples, 140 x 100 mm block, 2.6 mm inversion
+// mesh, 7 forward solves), and one forward contact solve of that mesh.
+// maps_per_cpu_s is per CPU second of this thread (on a shared machine the
+// wall time is longer; the real time of the run is the wall figure).
+// Run: build/bench/bench_mechanics --benchmark_repetitions=5
+//        --benchmark_report_aggregates_only=true --benchmark_format=json
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <vector>
+
+#include "palpa/mechanics/contact.hpp"
+#include "palpa/mechanics/modulus.hpp"
+
+namespace {
+
+using namespace palpa;
+using namespace palpa::mechanics;
+
+constexpr int kLines = 128;
+constexpr int kSamples = 5120;
+constexpr int kStrainStep = 16;
+
+// A strain map of the paper's imaging plane: compression decaying with
+// depth as under a convex probe, lower in a stiff disc (the reconstruction's
+// cost does not depend on the values beyond the number of valid pixels).
+io::FloatMap paper_strain(const io::ProbeGeometry& g) {
+  io::FloatMap m(g, kLines, kSamples / kStrainStep);
+  m.spacing[1] = kStrainStep;
+  for (int i = 0; i < m.lines; ++i) {
+    for (int j = 0; j < m.samples; ++j) {
+      const double depth = j * kStrainStep * g.axial_resolution_m;
+      const double th = (i - 0.5 * (kLines - 1)) * g.scan_line_pitch;
+      const double x = (g.transducer_radius_m + depth) * std::sin(th);
+      const double stiff = std::hypot(x - 0.02, depth - 0.05) < 0.008 ? 0.3 : 1.0;
+      m.at(i, j) = static_cast<float>(0.004 * stiff * 0.03 / (0.03 + depth));
+    }
+  }
+  return m;
+}
+
+void BM_ModulusReconstructionPaperPlane(benchmark::State& state) {
+  io::ProbeGeometry g;
+  g.axial_resolution_m = 1540.0 / (2.0 * 40e6);
+  const io::FloatMap strain = paper_strain(g);
+  const ModulusParams p;
+  ModulusWorkspace ws(p, {g, kLines}, strain);
+  for (auto _ : state) {
+    const ModulusStatus s = reconstruct(p, ws, strain, 5.0, 0.15);
+    if (s != ModulusStatus::ok) {
+      state.SkipWithError(to_string(s));
+      break;
+    }
+    benchmark::DoNotOptimize(ws.modulus.data.data());
+  }
+  state.counters["elements"] = ws.mesh().elements();
+  state.counters["pixels"] = static_cast<double>(strain.size());
+  state.counters["iterations"] = p.iterations;
+  state.counters["maps_per_cpu_s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_ModulusReconstructionPaperPlane)->Unit(benchmark::kMillisecond);
+
+// One forward solve of the inversion mesh (refill, refactorise, condense,
+// contact events): the unit of the reconstruction's cost.
+void BM_ContactSolveInversionMesh(benchmark::State& state) {
+  const ModulusParams p;
+  const Mesh m =
+      make_mesh(p.domain_x_min_m, p.domain_x_max_m - p.domain_x_min_m, p.domain_depth_m, p.element_size_m);
+  std::vector<double> e(static_cast<std::size_t>(m.elements()), 30e3);
+  ContactSolver solver(p.probe);
+  ContactSolution s;
+  solver.solve(m, e, p.poisson_ratio, s);
+  for (auto _ : state) {
+    e[0] = e[0] == 30e3 ? 31e3 : 30e3;
+    solver.solve(m, e, p.poisson_ratio, s);
+    benchmark::DoNotOptimize(s.d_start_m.data());
+  }
+  state.counters["dofs"] = m.dofs();
+}
+BENCHMARK(BM_ContactSolveInversionMesh)->Unit(benchmark::kMillisecond);
+
+} // namespace

@@ -1,0 +1,308 @@
+#include "palpa/mechanics/modulus.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace palpa::mechanics {
+namespace {
+
+constexpr double nan_d = std::numeric_limits<double>::quiet_NaN();
+
+void check(bool ok, const char* what, double value, const char* expected) {
+  if (!ok) {
+    throw std::invalid_argument(fmt::format("ModulusParams: {} = {} (expected {})", what, value, expected));
+  }
+}
+
+void validate(const ModulusParams& p, const ImagingGeometry& g) {
+  check(p.probe.radius_m > 0.0, "probe.radius_m", p.probe.radius_m, "> 0");
+  check(p.probe.half_aperture_rad > 0.0 && p.probe.half_aperture_rad < 1.5, "probe.half_aperture_rad",
+        p.probe.half_aperture_rad, "in (0, 1.5) rad");
+  check(p.probe.elevation_contact_width_m > 0.0, "probe.elevation_contact_width_m",
+        p.probe.elevation_contact_width_m, "> 0");
+  check(p.domain_x_min_m < -p.probe.face_half_width_m(), "domain_x_min_m", p.domain_x_min_m,
+        "left of the probe face");
+  check(p.domain_x_max_m > p.probe.face_half_width_m(), "domain_x_max_m", p.domain_x_max_m,
+        "right of the probe face");
+  check(p.domain_depth_m > 0.0, "domain_depth_m", p.domain_depth_m, "> 0");
+  check(p.element_size_m > 0.0 && p.element_size_m < 0.25 * p.domain_depth_m, "element_size_m",
+        p.element_size_m, "in (0, depth/4)");
+  check(p.poisson_ratio > 0.0 && p.poisson_ratio < 0.5, "poisson_ratio", p.poisson_ratio, "in (0, 0.5)");
+  check(p.iterations >= 1 && p.iterations <= 200, "iterations", p.iterations, "in [1, 200]");
+  check(p.relaxation > 0.0 && p.relaxation <= 1.0, "relaxation", p.relaxation, "in (0, 1]");
+  check(p.max_step > 1.0, "max_step", p.max_step, "> 1");
+  check(p.min_modulus_pa > 0.0 && p.max_modulus_pa > p.min_modulus_pa, "min_modulus_pa", p.min_modulus_pa,
+        "> 0 and < max_modulus_pa");
+  check(p.initial_modulus_pa >= p.min_modulus_pa && p.initial_modulus_pa <= p.max_modulus_pa,
+        "initial_modulus_pa", p.initial_modulus_pa, "within [min_modulus_pa, max_modulus_pa]");
+  check(p.min_pixels_per_element >= 1, "min_pixels_per_element", p.min_pixels_per_element, ">= 1");
+  check(p.min_abs_strain >= 0.0, "min_abs_strain", p.min_abs_strain, ">= 0");
+  check(p.min_relative_strain >= 0.0 && p.min_relative_strain < 1.0, "min_relative_strain",
+        p.min_relative_strain, "in [0, 1)");
+  check(p.surface_layer_m >= 0.0 && p.surface_layer_m < 0.5 * p.domain_depth_m, "surface_layer_m",
+        p.surface_layer_m, "in [0, depth/2)");
+  check(p.smoothing_passes >= 0 && p.smoothing_passes <= 10, "smoothing_passes", p.smoothing_passes,
+        "in [0, 10]");
+  if (!g.probe.convex || !(g.probe.transducer_radius_m > 0.0)) {
+    throw std::invalid_argument("ModulusWorkspace: the reconstruction needs a convex probe with a positive "
+                                "transducer radius (the contact model is a convex indenter)");
+  }
+  check(g.rf_lines >= 1, "rf_lines", g.rf_lines, ">= 1");
+  check(g.probe.axial_resolution_m > 0.0, "axial_resolution_m", g.probe.axial_resolution_m, "> 0");
+}
+
+// Median of v (reorders it); NaN if empty.
+double median_of(std::vector<double>& v, std::size_t n) noexcept {
+  if (n == 0) {
+    return nan_d;
+  }
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(n / 2);
+  std::nth_element(v.begin(), mid, v.begin() + static_cast<std::ptrdiff_t>(n));
+  return *mid;
+}
+
+} // namespace
+
+const char* to_string(ModulusStatus s) noexcept {
+  switch (s) {
+  case ModulusStatus::ok: return "ok";
+  case ModulusStatus::size_mismatch: return "strain map size differs from the workspace";
+  case ModulusStatus::invalid_force: return "force not finite or zero force increment";
+  case ModulusStatus::no_valid_strain: return "no element with enough valid strain of the load's sign";
+  case ModulusStatus::solve_failed: return "forward contact model failed";
+  }
+  return "unknown";
+}
+
+ModulusWorkspace::ModulusWorkspace(const ModulusParams& p, const ImagingGeometry& g, const io::FloatMap& s)
+    : ModulusWorkspace(p, g, s.lines, s.samples, s.offset, s.spacing) {}
+
+ModulusWorkspace::ModulusWorkspace(const ModulusParams& p, const ImagingGeometry& g, int lines, int samples,
+                                   const double offset[2], const double spacing[2])
+    : lines_(lines), samples_(samples), solver_(p.probe) {
+  validate(p, g);
+  if (lines <= 0 || samples <= 0) {
+    throw std::invalid_argument(
+        fmt::format("ModulusWorkspace: map of {} x {} (lines x samples)", lines, samples));
+  }
+  mesh_ =
+      make_mesh(p.domain_x_min_m, p.domain_x_max_m - p.domain_x_min_m, p.domain_depth_m, p.element_size_m);
+  modulus = io::FloatMap(g.probe, lines, samples);
+  modulus.offset[0] = offset[0];
+  modulus.offset[1] = offset[1];
+  modulus.spacing[0] = spacing[0];
+  modulus.spacing[1] = spacing[1];
+  const auto n = static_cast<std::size_t>(lines) * static_cast<std::size_t>(samples);
+  dir_x_.resize(n);
+  dir_y_.resize(n);
+  pos_x_.resize(n);
+  pos_y_.resize(n);
+  pixel_element_.assign(n, -1);
+  const double r0 = g.probe.transducer_radius_m;
+  const double mid = 0.5 * (g.rf_lines - 1);
+  for (int i = 0; i < lines; ++i) {
+    const double th = (offset[0] + i * spacing[0] - mid) * g.probe.scan_line_pitch; // scan-line angle
+    for (int j = 0; j < samples; ++j) {
+      const auto k =
+          static_cast<std::size_t>(i) * static_cast<std::size_t>(samples) + static_cast<std::size_t>(j);
+      const double r = r0 + (offset[1] + j * spacing[1]) * g.probe.axial_resolution_m;
+      // Centre of curvature R above the apex; the apex at the surface origin.
+      dir_x_[k] = std::sin(th);
+      dir_y_[k] = std::cos(th);
+      pos_x_[k] = r * dir_x_[k];
+      pos_y_[k] = r * dir_y_[k] - r0;
+    }
+  }
+  const auto ne = static_cast<std::size_t>(mesh_.elements());
+  element_modulus.assign(ne, p.initial_modulus_pa);
+  sum_model_.assign(ne, 0.0);
+  sum_meas_.assign(ne, 0.0);
+  count_.assign(ne, 0);
+  scratch_.assign(ne, 0.0);
+  log_factor_.assign(ne, 0.0);
+  informative_.assign(ne, 0);
+  smooth_.assign(ne, 0.0);
+  update_history.reserve(static_cast<std::size_t>(p.iterations));
+  u_pre_ = Eigen::VectorXd::Zero(mesh_.dofs());
+  u_post_ = Eigen::VectorXd::Zero(mesh_.dofs());
+  // First solve: sparsity pattern, symbolic factorisation, assembly map.
+  solver_.solve(mesh_, element_modulus, p.poisson_ratio, solution_);
+}
+
+ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io::FloatMap& strain,
+                          double force_pre_n, double force_increment_n) noexcept {
+  if (strain.lines != ws.lines_ || strain.samples != ws.samples_ || strain.size() != ws.modulus.size()) {
+    return ModulusStatus::size_mismatch;
+  }
+  if (!std::isfinite(force_pre_n) || !std::isfinite(force_increment_n) || force_increment_n == 0.0) {
+    return ModulusStatus::invalid_force;
+  }
+  const Mesh& m = ws.mesh_;
+  const auto ne = static_cast<std::size_t>(m.elements());
+  const double sign = force_increment_n > 0.0 ? 1.0 : -1.0; // compression positive for a loading pair
+  std::fill(ws.element_modulus.begin(), ws.element_modulus.end(), p.initial_modulus_pa);
+  ws.update_history.clear();
+  ws.updated_elements = 0;
+  const double log_step = std::log(p.max_step);
+  try {
+    for (int it = 0; it < p.iterations; ++it) {
+      // 1. Forward model with E_n at the measured forces.
+      ws.solver_.solve(m, ws.element_modulus, p.poisson_ratio, ws.solution_);
+      const double d_pre = ws.solution_.indentation_for_force_m(std::max(force_pre_n, 0.0));
+      const double d_post =
+          ws.solution_.indentation_for_force_m(std::max(force_pre_n + force_increment_n, 0.0));
+      ws.indentation_pre_m = d_pre;
+      ws.indentation_post_m = d_post;
+      ws.solution_.displacement(d_pre, ws.u_pre_);
+      ws.solution_.displacement(d_post, ws.u_post_);
+      ws.u_post_ -= ws.u_pre_; // the increment between the frames
+      // 2. Model and measured axial strain pooled per element (pixels at
+      // their place in the pre frame: apex at depth d_pre).
+      std::fill(ws.sum_model_.begin(), ws.sum_model_.end(), 0.0);
+      std::fill(ws.sum_meas_.begin(), ws.sum_meas_.end(), 0.0);
+      std::fill(ws.count_.begin(), ws.count_.end(), 0);
+      for (std::size_t k = 0; k < strain.size(); ++k) {
+        const double meas = strain.data[k];
+        const double x = ws.pos_x_[k];
+        const double y = ws.pos_y_[k] + d_pre;
+        ws.pixel_element_[k] = -1;
+        if (!std::isfinite(meas) || y < 0.0 || y > m.depth_m || x < m.x0_m || x > m.x0_m + m.width_m) {
+          continue;
+        }
+        const int ex = std::clamp(static_cast<int>((x - m.x0_m) / m.hx()), 0, m.nx - 1);
+        const int ey = std::clamp(static_cast<int>(y / m.hy()), 0, m.ny - 1);
+        const int e = ey * m.nx + ex;
+        ws.pixel_element_[k] = e;
+        const Eigen::Vector3d eps = strain_at(m, ws.u_post_, x, y);
+        const double nx = ws.dir_x_[k];
+        const double ny = ws.dir_y_[k];
+        // Axial strain, compression positive: −nᵀ ε n.
+        const double model = -(nx * nx * eps[0] + ny * ny * eps[1] + nx * ny * eps[2]);
+        const auto es = static_cast<std::size_t>(e);
+        ws.sum_model_[es] += model;
+        ws.sum_meas_[es] += meas;
+        ++ws.count_[es];
+      }
+      // 3. Which elements carry information, decided once on the first,
+      // uniform model: enough pixels, deeper than the surface layer, and a
+      // model strain of at least min_relative_strain of the median (lateral
+      // to the contact the strain vanishes whatever E is). A stiff
+      // inclusion's low strain is not a reason to drop it: the mask comes
+      // from the uniform model, not from the measurement.
+      if (it == 0) {
+        std::size_t n_data = 0;
+        for (std::size_t e = 0; e < ne; ++e) {
+          if (ws.count_[e] >= p.min_pixels_per_element) {
+            ws.scratch_[n_data++] = std::abs(ws.sum_model_[e] / ws.count_[e]);
+          }
+        }
+        if (n_data == 0) {
+          return ModulusStatus::no_valid_strain;
+        }
+        const double floor = p.min_relative_strain * median_of(ws.scratch_, n_data);
+        for (std::size_t e = 0; e < ne; ++e) {
+          const bool deep =
+              (static_cast<double>(e / static_cast<std::size_t>(m.nx)) + 0.5) * m.hy() >= p.surface_layer_m;
+          ws.informative_[e] = deep && ws.count_[e] >= p.min_pixels_per_element &&
+                                       sign * ws.sum_model_[e] / ws.count_[e] > floor
+                                   ? 1
+                                   : 0;
+        }
+      }
+      // 4. Log update factor log(ε_n / ε_meas) on those with a measured
+      // strain of the load's sign, 0 elsewhere (weight 0).
+      for (std::size_t e = 0; e < ne; ++e) {
+        const double mean_meas = ws.count_[e] > 0 ? ws.sum_meas_[e] / ws.count_[e] : 0.0;
+        const bool usable = ws.informative_[e] != 0 && ws.count_[e] >= p.min_pixels_per_element &&
+                            sign * mean_meas > p.min_abs_strain && sign * ws.sum_model_[e] > 0.0;
+        ws.log_factor_[e] = usable ? std::log(ws.sum_model_[e] / ws.sum_meas_[e]) : 0.0;
+        ws.smooth_[e] = usable ? static_cast<double>(ws.count_[e]) : 0.0; // weight
+      }
+      // 5. Regularisation: data-weighted 3x3 means of the log factor.
+      for (int pass = 0; pass < p.smoothing_passes; ++pass) {
+        for (int ey = 0; ey < m.ny; ++ey) {
+          for (int ex = 0; ex < m.nx; ++ex) {
+            double sw = 0.0;
+            double sf = 0.0;
+            for (int jy = std::max(0, ey - 1); jy <= std::min(m.ny - 1, ey + 1); ++jy) {
+              for (int jx = std::max(0, ex - 1); jx <= std::min(m.nx - 1, ex + 1); ++jx) {
+                const auto j = static_cast<std::size_t>(jy * m.nx + jx);
+                sw += ws.smooth_[j];
+                sf += ws.smooth_[j] * ws.log_factor_[j];
+              }
+            }
+            ws.sum_model_[static_cast<std::size_t>(ey * m.nx + ex)] = sw > 0.0 ? sf / sw : 0.0;
+          }
+        }
+        for (std::size_t e = 0; e < ne; ++e) {
+          ws.log_factor_[e] = ws.smooth_[e] > 0.0 ? ws.sum_model_[e] : 0.0;
+        }
+      }
+      // 6. E_{n+1} = E_n (ε_n / ε_meas)^α on the informative elements. The
+      // first update is uniform (the median factor: the homogeneous block
+      // at the measured force), so the local updates start from a
+      // force-scaled E and not from initial_modulus_pa.
+      if (it == 0) {
+        std::size_t n_lf = 0;
+        for (std::size_t e = 0; e < ne; ++e) {
+          if (ws.smooth_[e] > 0.0) {
+            ws.scratch_[n_lf++] = ws.log_factor_[e];
+          }
+        }
+        if (n_lf == 0) {
+          return ModulusStatus::no_valid_strain;
+        }
+        const double uniform = median_of(ws.scratch_, n_lf);
+        for (std::size_t e = 0; e < ne; ++e) {
+          ws.log_factor_[e] = uniform;
+          ws.smooth_[e] = ws.informative_[e] != 0 ? 1.0 : 0.0;
+        }
+      }
+      std::size_t n_up = 0;
+      for (std::size_t e = 0; e < ne; ++e) {
+        if (!(ws.smooth_[e] > 0.0)) {
+          continue;
+        }
+        const double lf = std::clamp(p.relaxation * ws.log_factor_[e], -log_step, log_step);
+        ws.element_modulus[e] =
+            std::clamp(ws.element_modulus[e] * std::exp(lf), p.min_modulus_pa, p.max_modulus_pa);
+        ws.scratch_[n_up++] = std::abs(lf);
+      }
+      if (n_up == 0) {
+        return ModulusStatus::no_valid_strain;
+      }
+      ws.update_history.push_back(median_of(ws.scratch_, n_up));
+      ws.updated_elements = static_cast<int>(n_up);
+      // 7. Elements without information: the median of the updated ones.
+      std::size_t j = 0;
+      for (std::size_t e = 0; e < ne; ++e) {
+        if (ws.smooth_[e] > 0.0) {
+          ws.scratch_[j++] = ws.element_modulus[e];
+        }
+      }
+      const double fill = median_of(ws.scratch_, j);
+      for (std::size_t e = 0; e < ne; ++e) {
+        if (!(ws.smooth_[e] > 0.0)) {
+          ws.element_modulus[e] = fill;
+        }
+      }
+    }
+  } catch (const std::exception&) {
+    return ModulusStatus::solve_failed;
+  }
+  // 8. The map: each strain pixel gets its element's modulus.
+  for (std::size_t k = 0; k < strain.size(); ++k) {
+    const int e = ws.pixel_element_[k];
+    ws.modulus.data[k] = e < 0 ? std::numeric_limits<float>::quiet_NaN()
+                               : static_cast<float>(ws.element_modulus[static_cast<std::size_t>(e)]);
+  }
+  ws.modulus.timestamp_s = strain.timestamp_s;
+  ws.modulus.frame_id = strain.frame_id;
+  return ModulusStatus::ok;
+}
+
+} // namespace palpa::mechanics

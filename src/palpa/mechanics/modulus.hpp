@@ -1,0 +1,185 @@
+#pragma once
+/// @file
+/// Quantitative elastography: Young's modulus E(x) in Pa on the imaging plane
+/// from the axial strain of a pre/post pair, the contact force measured at the
+/// pre frame and its increment between the frames, and the probe geometry.
+///
+/// Method: iterative stress-field update with force scaling. Strain alone is
+/// relative (it depends on how hard the probe pushes and on the stress field
+/// under a convex probe, which decays with depth); the strain ratio gives E
+/// up to that unknown stress. Here the stress is modelled: with the current
+/// moduli E_n the plane-strain contact model (contact.hpp: Q4 FEM, SRI, rigid
+/// convex probe, frictionless unilateral contact) is loaded to the measured
+/// pre force F_pre and to F_pre + ΔF, which fixes the two indentations
+/// d_pre = P_n⁻¹(F_pre/w), d_post = P_n⁻¹((F_pre+ΔF)/w) of this model, and
+/// gives the model's incremental axial strain ε_n(x) = nᵀ ε(u(d_post) -
+/// u(d_pre)) n along each scan line n (what the elastography measures). Then
+///   E_{n+1,e} = E_{n,e} · (Σ_{p∈e} ε_n(p) / Σ_{p∈e} ε_meas(p))^α,
+/// i.e. E_{n+1} = σ_n / ε_meas with σ_n = E_n ε_n the model's stress at the
+/// measured force (an element e pools the valid strain pixels p inside it;
+/// α = `relaxation`, the factor clamped to [1/max_step, max_step]). E_true
+/// is a fixed point (the model then reproduces the measured strain) and the
+/// absolute scale is fixed by the force: scaling every E by c scales the
+/// model's force at a given indentation by c (linear elasticity), so one
+/// update maps c E_true back to E_true. The first update is uniform (the
+/// median factor: the homogeneous block that carries the measured force),
+/// the next ones local. Elements without enough measured
+/// strain (outside the fan, below the image) take the median of the updated
+/// ones each iteration. This is the direct iterative scheme of the strain-
+/// ratio literature with the stress from the model instead of a uniform-stress
+/// assumption; the regularised Gauss-Newton with an adjoint gradient
+/// (M.M. Doyley, P.M. Meaney, J.C. Bamber, Phys. Med. Biol. 45, 2000;
+/// A.A. Oberai, N.H. Gokhale, G.R. Feijóo, Inverse Problems 19, 2003) is the
+/// more general alternative; it was not chosen here because one map must cost
+/// a few forward solves (≥ 2 maps/s beside the 40 Hz imaging on two cores,
+/// bench_mechanics).
+///
+/// Regularisation. E is not identifiable everywhere from the axial strain
+/// and the force: under the probe, laterally neighbouring columns share the
+/// same strain whatever their moduli, so the update has directions in which
+/// it does not contract, and the mismatch between two discretisations of the
+/// same contact (largest in the top ~2 cm, where the nodal contact pressure
+/// differs) accumulates along them with every iteration. Three measures
+/// bound this: a fixed, small number of iterations (6: a stiff inclusion's
+/// contrast converges by a factor ~5 per update, the drift grows by ~2 % per
+/// update), no update in the top `surface_layer_m` (its moduli set the
+/// force-indentation relation, hence the scale of the whole map) and none
+/// where the first, uniform model's strain is below `min_relative_strain` of
+/// its median (lateral to the contact). Optional 3x3 smoothing of the update
+/// factor exists (`smoothing_passes`, off: it slows the inclusions' contrast).
+///
+/// Boundary conditions assumed (the forward model): a tissue block of known
+/// extent around the probe (`domain_*`: by default the paper phantom's
+/// 140 x 100 mm section centred under the apex), its base fixed (the phantom
+/// on the table), sides traction-free, the probe rigid and frictionless with
+/// the measured force as its only load. The probe is vertical in the plane
+/// (a tilt is ignored, as in the simulator).
+///
+/// What the result is sensitive to: linearly to the force (a 10 % error in
+/// F or ΔF is 10 % in E everywhere) and to the elevation contact width w,
+/// which turns the plane-strain line load into the 3-D force (E ∝ 1/w): it
+/// is a property of the probe's footprint and must match the transducer;
+/// to the base and extent of the block in the deep field (the stress at
+/// depth depends on how it spreads); to the contact width through F_pre near
+/// the surface; weakly to Poisson's ratio as long as it is near 1/2.
+///
+/// Poisson's ratio is an assumption (near-incompressible soft tissue,
+/// `poisson_ratio`, default 0.495): it enters only the forward model's
+/// constitutive law (λ in contact.hpp's element stiffness).
+///
+/// Real-time contract: the Workspace constructor allocates (mesh, pixel
+/// table, the contact solver's pattern and symbolic factorisation) and throws
+/// std::invalid_argument on bad parameters; reconstruct() refills values,
+/// refactorises and runs the event-driven contact of contact.hpp, whose small
+/// dense matrices are allocated per forward solve (not a 1 kHz path: it runs
+/// on its own thread at a few maps per second); it does no I/O and returns a
+/// status instead of throwing.
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "palpa/io/image.hpp"
+#include "palpa/mechanics/contact.hpp"
+#include "palpa/mechanics/fem.hpp"
+
+namespace palpa::mechanics {
+
+/// Tunables of the reconstruction (SI units). Defaults: the paper scenario's
+/// phantom and probe (scenarios/paper.yaml).
+struct ModulusParams {
+  ConvexProbe probe{0.0398, 0.5 * 127 * 0.01068, 0.020}; ///< radius, half aperture, elevation contact width
+  double domain_x_min_m = -0.07;  ///< block extent lateral to the apex (apex at x = 0), m
+  double domain_x_max_m = 0.07;   ///< m
+  double domain_depth_m = 0.10;   ///< block height below the surface (base fixed), m
+  double element_size_m = 0.0026; ///< inversion mesh edge (not the simulator's 2.5 mm: other nodes)
+  double poisson_ratio = 0.495;   ///< assumed (near-incompressible), in (0, 0.5)
+  int iterations =
+      7; ///< forward solves per map, the first a uniform scale fit (also the regularisation: see below)
+  double relaxation = 1.0;          ///< α, exponent of the update factor, (0, 1]
+  double max_step = 4.0;            ///< per-iteration factor clamped to [1/max_step, max_step]
+  double initial_modulus_pa = 30e3; ///< E_0 (any value: the first update fixes the scale)
+  double min_modulus_pa = 500.0;    ///< bounds of every estimate, Pa
+  double max_modulus_pa = 5e6;
+  int min_pixels_per_element = 4; ///< valid strain pixels an element needs to be updated
+  double min_abs_strain = 2e-5;   ///< |mean measured strain| an element needs to be updated
+  /// Elements are updated where the first (uniform) model's strain is at
+  /// least this fraction of its median (the strain vanishes and changes sign
+  /// lateral to the contact near the surface, whatever E: no information).
+  double min_relative_strain = 0.35;
+  /// Elements whose centre is shallower than this are not updated (they take
+  /// the median): the nodal contact's pressure differs most between meshes
+  /// there, and the force-indentation relation is governed by them, so an
+  /// error there would rescale the whole map. m.
+  double surface_layer_m = 0.008;
+  int smoothing_passes = 0; ///< 3x3 data-weighted means of the log update factor per iteration
+};
+
+/// Result status of reconstruct(); ok is the only one with a valid map.
+enum class ModulusStatus : std::uint8_t {
+  ok,
+  size_mismatch,   ///< strain map not the size the workspace was built for
+  invalid_force,   ///< non-finite force, or ΔF = 0
+  no_valid_strain, ///< no element with enough valid strain of the load's sign
+  solve_failed,    ///< the forward model failed (factorisation)
+};
+
+[[nodiscard]] const char* to_string(ModulusStatus s) noexcept;
+
+/// Where the strain pixels are: the RF frame the strain map came from.
+struct ImagingGeometry {
+  io::ProbeGeometry probe{}; ///< transducer radius, line pitch (rad), metres per sample
+  int rf_lines = 128;        ///< scan lines of the RF frame (the centre line is (rf_lines-1)/2)
+};
+
+/// Every intermediate and output of reconstruct(), sized once for a strain
+/// map of `lines` x `samples` on the grid `offset`/`spacing` (RF pixels).
+class ModulusWorkspace {
+public:
+  /// Allocates; throws std::invalid_argument on out-of-range parameters or a
+  /// linear (non-convex) probe.
+  ModulusWorkspace(const ModulusParams& p, const ImagingGeometry& g, int lines, int samples,
+                   const double offset[2], const double spacing[2]);
+  /// Same, for maps on the grid of `strain_like`.
+  ModulusWorkspace(const ModulusParams& p, const ImagingGeometry& g, const io::FloatMap& strain_like);
+
+  [[nodiscard]] const Mesh& mesh() const noexcept { return mesh_; }
+
+  // Outputs of the last reconstruct().
+  io::FloatMap modulus;                ///< E at every strain pixel, Pa (NaN where the strain is NaN)
+  std::vector<double> element_modulus; ///< E per inversion element, Pa (element e = ey*nx + ex)
+  std::vector<double> update_history;  ///< per iteration: median |log factor| of the updated elements
+  double indentation_pre_m = 0.0;      ///< model indentation at F_pre (last iteration)
+  double indentation_post_m = 0.0;     ///< model indentation at F_pre + ΔF
+  int updated_elements = 0;            ///< elements with enough measured strain
+
+private:
+  friend ModulusStatus reconstruct(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
+                                   double) noexcept;
+  Mesh mesh_{};
+  int lines_ = 0;
+  int samples_ = 0;
+  // Per strain pixel: radial direction of its line (lateral, depth) and its
+  // position with the apex at the origin of the undeformed surface.
+  std::vector<double> dir_x_, dir_y_, pos_x_, pos_y_;
+  ContactSolver solver_;
+  ContactSolution solution_;
+  Eigen::VectorXd u_pre_, u_post_;
+  std::vector<int> pixel_element_;
+  std::vector<double> sum_model_, sum_meas_, scratch_, log_factor_, smooth_;
+  std::vector<int> count_;
+  std::vector<char> informative_;
+};
+
+/// Reconstructs E from the axial strain map `strain` (compression positive,
+/// NaN = invalid, the grid the workspace was built for) of a pair whose
+/// contact force was `force_pre_N` at the pre frame and rose by
+/// `force_increment_N` to the post frame (both along the probe axis, N,
+/// positive in compression). Results in `ws`. No I/O; see the file comment
+/// for allocation.
+[[nodiscard]] ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws,
+                                        const io::FloatMap& strain, double force_pre_N,
+                                        double force_increment_N) noexcept;
+
+} // namespace palpa::mechanics
