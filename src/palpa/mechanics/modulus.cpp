@@ -205,8 +205,8 @@ ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io
         }
         const double floor = p.min_relative_strain * median_of(ws.scratch_, n_data);
         for (std::size_t e = 0; e < ne; ++e) {
-          const bool deep =
-              (static_cast<double>(e / static_cast<std::size_t>(m.nx)) + 0.5) * m.hy() >= p.surface_layer_m;
+          const std::size_t row = e / static_cast<std::size_t>(m.nx); // element row ey
+          const bool deep = (static_cast<double>(row) + 0.5) * m.hy() >= p.surface_layer_m;
           ws.informative_[e] = deep && ws.count_[e] >= p.min_pixels_per_element &&
                                        sign * ws.sum_model_[e] / ws.count_[e] > floor
                                    ? 1
@@ -230,12 +230,14 @@ ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io
             double sf = 0.0;
             for (int jy = std::max(0, ey - 1); jy <= std::min(m.ny - 1, ey + 1); ++jy) {
               for (int jx = std::max(0, ex - 1); jx <= std::min(m.nx - 1, ex + 1); ++jx) {
-                const auto j = static_cast<std::size_t>(jy * m.nx + jx);
+                const std::size_t j = static_cast<std::size_t>(jy) * static_cast<std::size_t>(m.nx) +
+                                      static_cast<std::size_t>(jx);
                 sw += ws.smooth_[j];
                 sf += ws.smooth_[j] * ws.log_factor_[j];
               }
             }
-            ws.sum_model_[static_cast<std::size_t>(ey * m.nx + ex)] = sw > 0.0 ? sf / sw : 0.0;
+            ws.sum_model_[static_cast<std::size_t>(ey) * static_cast<std::size_t>(m.nx) +
+                          static_cast<std::size_t>(ex)] = sw > 0.0 ? sf / sw : 0.0;
           }
         }
         for (std::size_t e = 0; e < ne; ++e) {
