@@ -12,7 +12,7 @@
 #include "palpa/sim/contact.hpp"
 #include "palpa/sim/fem.hpp"
 #include "palpa/sim/scenario.hpp"
-#include "palpa/sim/triple_buffer.hpp"
+#include "palpa/util/triple_buffer.hpp"
 
 namespace palpa::sim {
 namespace {
@@ -352,7 +352,7 @@ TEST(Contact, SectionFollowsTheProbeAndTriggersResolve) {
 // allocates and sees the solutions in order.
 TEST(TripleBuffer, ContactSolutionsPublishedWhileTheControlTickReadsForces) {
   const Scenario sc{};
-  TripleBuffer<ContactSolution> buf;
+  util::TripleBuffer<ContactSolution> buf;
   ContactSolver solver(sc.probe, sc.fem);
   solver.solve(sc.phantom, probe_at(0.0, 0.0), buf.write_buffer());
   buf.publish();
@@ -392,7 +392,7 @@ TEST(TripleBuffer, ReaderSeesOnlyCompletePublishedValuesInOrder) {
     std::uint64_t serial = 0;
     std::array<std::uint64_t, 64> copy{};
   };
-  TripleBuffer<Value> buf;
+  util::TripleBuffer<Value> buf;
   constexpr std::uint64_t n = 20000;
   std::thread writer([&] {
     for (std::uint64_t i = 1; i <= n; ++i) {

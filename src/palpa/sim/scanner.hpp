@@ -18,7 +18,7 @@
 
 #include "palpa/hw/interfaces.hpp"
 #include "palpa/sim/rf.hpp"
-#include "palpa/sim/triple_buffer.hpp"
+#include "palpa/util/triple_buffer.hpp"
 
 namespace palpa::sim {
 
@@ -61,7 +61,7 @@ public:
 
 private:
   RfSimulator sim_;
-  TripleBuffer<io::RfFrame> frames_;
+  util::TripleBuffer<io::RfFrame> frames_;
   double period_s_;
   std::uint64_t next_k_ = 0; ///< index of the next frame on the k * period grid
   std::uint64_t next_id_ = 1;

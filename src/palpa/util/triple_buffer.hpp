@@ -14,7 +14,7 @@
 #include <atomic>
 #include <cstdint>
 
-namespace palpa::sim {
+namespace palpa::util {
 
 template <class T>
 class TripleBuffer {
@@ -61,4 +61,4 @@ private:
   std::uint8_t front_ = 2; // reader-owned
 };
 
-} // namespace palpa::sim
+} // namespace palpa::util
