@@ -64,10 +64,11 @@ void read_sensor(const YamlSection& top, SessionConfig& c) {
 }
 
 void read_control(const YamlSection& top, SessionConfig& c) {
-  const YamlSection s = top.section(
-      "control", {"f0_N", "delta_f_N", "period_s", "ramp_s", "oscillation_delay_s", "lambda_f_per_s",
-                  "contact_stiffness_N_per_m", "feed_forward", "lambda_te_per_s", "translation_scale",
-                  "contact_threshold_N", "online_stiffness"});
+  const YamlSection s =
+      top.section("control", {"f0_N", "delta_f_N", "period_s", "ramp_s", "oscillation_delay_s",
+                              "lambda_f_per_s", "contact_stiffness_N_per_m", "feed_forward",
+                              "lambda_te_per_s", "translation_scale", "contact_threshold_N",
+                              "online_stiffness", "paper_literal_L_theta_u", "pinv_relative_tolerance"});
   auto& p = c.controller.palpation;
   s.real("f0_N", p.f0_N, 0.0, 30.0, true);
   s.real("delta_f_N", p.delta_f_N, 0.0, 20.0);
@@ -80,21 +81,28 @@ void read_control(const YamlSection& top, SessionConfig& c) {
   s.real("lambda_te_per_s", c.controller.teleoperation.lambda_te_per_s, 0.0, 200.0, true);
   s.real("translation_scale", c.controller.teleoperation.translation_scale, 0.01, 100.0);
   s.real("contact_threshold_N", c.contact_threshold_N, 0.0, 30.0, true);
+  s.boolean("paper_literal_L_theta_u", c.controller.teleoperation.paper_literal_L_theta_u);
+  s.real("pinv_relative_tolerance", c.controller.pinv_relative_tolerance, 0.0, 0.1, true);
   const YamlSection o =
-      s.section("online_stiffness", {"enabled", "lag_samples", "forgetting", "min_N_per_m", "max_N_per_m"});
+      s.section("online_stiffness", {"enabled", "lag_samples", "forgetting", "min_N_per_m", "max_N_per_m",
+                                     "initial_variance", "min_force_N", "min_motion_m"});
   o.boolean("enabled", c.online_stiffness);
   o.integer("lag_samples", c.stiffness_estimator.lag_samples, 1, control::StiffnessEstimator::kMaxLag);
   o.real("forgetting", c.stiffness_estimator.forgetting, 0.5, 1.0);
   o.real("min_N_per_m", c.stiffness_estimator.min_N_per_m, 1.0, 1e6);
   o.real("max_N_per_m", c.stiffness_estimator.max_N_per_m, 1.0, 1e6);
+  o.real("initial_variance", c.stiffness_estimator.initial_variance, 0.0, 1e20, true);
+  o.real("min_force_N", c.stiffness_estimator.min_force_N, 0.0, 30.0);
+  o.real("min_motion_m", c.stiffness_estimator.min_motion_m, 0.0, 0.01);
   c.stiffness_estimator.initial_N_per_m = p.contact_stiffness_N_per_m;
 
   const YamlSection v =
-      top.section("supervisor", {"force_ceiling_N", "release_force_N", "retract_speed_m_per_s",
-                                 "max_linear_speed_m_per_s", "max_angular_speed_rad_per_s",
-                                 "max_linear_acceleration_m_per_s2", "max_angular_acceleration_rad_per_s2",
-                                 "max_tilt_rad", "max_indentation_m", "force_timeout_s", "robot_timeout_s",
-                                 "haptic_timeout_s", "rf_timeout_s", "max_consecutive_overruns"});
+      top.section("supervisor",
+                  {"force_ceiling_N", "release_force_N", "retract_speed_m_per_s", "max_linear_speed_m_per_s",
+                   "max_angular_speed_rad_per_s", "max_linear_acceleration_m_per_s2",
+                   "max_angular_acceleration_rad_per_s2", "max_tilt_rad", "max_indentation_m",
+                   "force_timeout_s", "robot_timeout_s", "haptic_timeout_s", "rf_timeout_s",
+                   "max_consecutive_overruns", "workspace_min_br", "workspace_max_br"});
   auto& sp = c.supervisor;
   v.real("force_ceiling_N", sp.force_ceiling_N, 0.0, 100.0, true);
   v.real("release_force_N", sp.release_force_N, 0.0, 100.0);
@@ -110,13 +118,43 @@ void read_control(const YamlSection& top, SessionConfig& c) {
   v.real("haptic_timeout_s", sp.haptic_timeout_s, 0.0, 10.0, true);
   v.real("rf_timeout_s", sp.rf_timeout_s, 0.0, 10.0, true);
   v.integer("max_consecutive_overruns", sp.max_consecutive_overruns, 1, 100000);
+  // The workspace box is a product parameter; without it the simulated
+  // scenario provides one (sim_workspace_box(), after the world is read).
+  c.workspace_given = v.has("workspace_min_br") || v.has("workspace_max_br");
+  if (v.has("workspace_min_br") != v.has("workspace_max_br")) {
+    io::config_fail(v.source(), v.key(v.has("workspace_min_br") ? "workspace_max_br" : "workspace_min_br"),
+                    "(absent)", "both workspace_min_br and workspace_max_br, or neither");
+  }
+  v.vec3("workspace_min_br", sp.workspace_min_br, -3.0, 3.0);
+  v.vec3("workspace_max_br", sp.workspace_max_br, -3.0, 3.0);
 }
 
 void read_haptic(const YamlSection& top, SessionConfig& c) {
-  const YamlSection s =
-      top.section("haptic", {"hand_mass_kg", "hand_stiffness_N_per_m", "hand_damping_N_s_per_m",
-                             "max_force_N", "k_reference_N_per_m", "k_min_N_per_m", "k_max_N_per_m",
-                             "roi_width_m", "roi_height_m", "motion_scale"});
+  const YamlSection s = top.section("haptic", {"hand_mass_kg",
+                                               "hand_stiffness_N_per_m",
+                                               "hand_damping_N_s_per_m",
+                                               "max_force_N",
+                                               "k_reference_N_per_m",
+                                               "k_min_N_per_m",
+                                               "k_max_N_per_m",
+                                               "roi_width_m",
+                                               "roi_height_m",
+                                               "motion_scale",
+                                               "paper_literal_force",
+                                               "plain_mean",
+                                               "min_confidence",
+                                               "min_valid_weight_fraction",
+                                               "axis_sign_x",
+                                               "axis_sign_y",
+                                               "reference_modulus_Pa",
+                                               "contact_width_m",
+                                               "min_strain",
+                                               "stiffness_time_constant_s",
+                                               "max_stiffness_rate_N_per_m_per_s",
+                                               "max_force_step_N",
+                                               "stale_after_s",
+                                               "fade_s",
+                                               "max_damping_N_s_per_m"});
   s.real("hand_mass_kg", c.hand.hand_mass_kg, 0.0, 10.0, true);
   s.real("hand_stiffness_N_per_m", c.hand.hand_stiffness_N_per_m, 0.0, 1e5, true);
   s.real("hand_damping_N_s_per_m", c.hand.hand_damping_N_s_per_m, 0.0, 1e4);
@@ -128,13 +166,37 @@ void read_haptic(const YamlSection& top, SessionConfig& c) {
   s.real("roi_width_m", c.virtual_probe.roi_width_m, 1e-4, 0.05);
   s.real("roi_height_m", c.virtual_probe.roi_height_m, 1e-4, 0.05);
   s.real("motion_scale", c.virtual_probe.motion_scale, 0.01, 100.0);
+  auto& vp = c.virtual_probe;
+  s.boolean("plain_mean", vp.plain_mean);
+  s.real("min_confidence", vp.min_confidence, -1.0, 1.0);
+  s.real("min_valid_weight_fraction", vp.min_valid_weight_fraction, 0.0, 1.0, true);
+  for (const auto& [key, sign] :
+       {std::pair{"axis_sign_x", &vp.axis_sign_x}, std::pair{"axis_sign_y", &vp.axis_sign_y}}) {
+    s.real(key, *sign, -1.0, 1.0);
+    if (*sign != 1.0 && *sign != -1.0) {
+      io::config_fail(s.source(), s.key(key), fmt::format("{}", *sign), "1 or -1");
+    }
+  }
+  s.real("reference_modulus_Pa", c.stiffness.reference_modulus_Pa, 0.0, 1e7, true);
+  s.real("contact_width_m", c.stiffness.contact_width_m, 0.0, 0.2, true);
+  s.real("min_strain", c.stiffness.min_strain, 0.0, 0.1);
+  auto& rp = c.renderer;
+  s.boolean("paper_literal_force", rp.paper_literal_force);
+  s.real("stiffness_time_constant_s", rp.stiffness_time_constant_s, 0.0, 10.0);
+  s.real("max_stiffness_rate_N_per_m_per_s", rp.max_stiffness_rate_N_per_m_per_s, 0.0, 1e7, true);
+  s.real("max_force_step_N", rp.max_force_step_N, 0.0, 50.0, true);
+  s.real("stale_after_s", rp.stale_after_s, 0.0, 10.0, true);
+  s.real("fade_s", rp.fade_s, 0.0, 10.0, true);
+  s.real("max_damping_N_s_per_m", rp.max_damping_N_s_per_m, 0.0, 1e4);
 }
 
 void read_elasto(const YamlSection& top, SessionConfig& c) {
   const YamlSection s =
       top.section("elasto", {"window_length_m", "window_overlap", "strain_kernel_length_m", "min_correlation",
                              "pairing", "band_min_strain", "band_max_strain", "history_frames",
-                             "score_every_frames", "min_valid_fraction"});
+                             "score_every_frames", "min_valid_fraction", "interpolator", "pool_half_lines",
+                             "max_displacement_m", "max_guided_steps", "coarse_pass_lines",
+                             "persistence_weight", "persistence_min_mean_strain"});
   auto& e = c.elasto.estimator;
   s.real("window_length_m", e.window_length_m, 1e-4, 0.02);
   s.real("window_overlap", e.window_overlap, 0.0, 0.95);
@@ -148,6 +210,15 @@ void read_elasto(const YamlSection& top, SessionConfig& c) {
   s.integer("history_frames", c.elasto.sequence.history_frames, 1, 256);
   s.integer("score_every_frames", c.elasto.score_every_frames, 1, 100000);
   s.real("min_valid_fraction", c.elasto.min_valid_fraction, 0.0, 1.0);
+  int interpolator = static_cast<int>(e.interpolator);
+  s.choice("interpolator", interpolator, {"parabolic", "cosine"}); // in elasto::Interpolator order
+  e.interpolator = static_cast<elasto::Interpolator>(interpolator);
+  s.integer("pool_half_lines", e.pool_half_lines, 0, 4);
+  s.real("max_displacement_m", e.max_displacement_m, 0.0, 0.02, true);
+  s.integer("max_guided_steps", e.max_guided_steps, 0, 64);
+  s.integer("coarse_pass_lines", e.coarse_pass_lines, 1, 1024);
+  s.real("persistence_weight", c.elasto.sequence.persistence_weight, 0.0, 1.0, true);
+  s.real("persistence_min_mean_strain", c.elasto.sequence.persistence_min_mean_strain, 0.0, 0.2);
 }
 
 void read_operator(const YamlSection& top, SessionConfig& c) {
@@ -274,6 +345,18 @@ void apply_override(YAML::Node& root, const Override& o, const std::string& sour
   set(root, 0);
 }
 
+/// The simulated scenario's workspace box, in the robot base: the phantom's
+/// top surface plus a 2 cm margin on each side, from 3 cm below the surface
+/// (deeper than any palpation) to 20 cm above.
+void sim_workspace_box(SessionConfig& c) {
+  const geometry::Vector3 ctr = c.robot.phantom_top_center_br_m;
+  const double hx = 0.5 * c.world.phantom.size_m.x() + 0.02;
+  const double hz = 0.5 * c.world.phantom.size_m.z() + 0.02;
+  c.supervisor.workspace_min_br = geometry::Vector3(ctr.x() - hx, ctr.y() - hz, ctr.z() - 0.03);
+  c.supervisor.workspace_max_br = geometry::Vector3(ctr.x() + hx, ctr.y() + hz, ctr.z() + 0.20);
+  c.supervisor.surface_normal_br = geometry::Vector3(0.0, 0.0, -1.0);
+}
+
 void fail_cfg(const SessionConfig& c, const std::string& key, double v, const std::string& expected) {
   io::config_fail(c.source.string(), key, fmt::format("{}", v), expected);
 }
@@ -389,6 +472,9 @@ SessionConfig parse_session_config(const std::string& yaml_text, const std::stri
   read_elasto(top, c);
   read_operator(top, c);
   read_lists(top, c);
+  if (!c.workspace_given) {
+    sim_workspace_box(c);
+  }
   c.validate();
   return c;
 }

@@ -19,21 +19,31 @@
 ///   control:     f0_N, delta_f_N, period_s, ramp_s, oscillation_delay_s,
 ///                lambda_f_per_s, contact_stiffness_N_per_m, feed_forward,
 ///                lambda_te_per_s, translation_scale, contact_threshold_N,
+///                paper_literal_L_theta_u, pinv_relative_tolerance,
 ///                online_stiffness {enabled, lag_samples, forgetting,
-///                min_N_per_m, max_N_per_m}
+///                min_N_per_m, max_N_per_m, initial_variance, min_force_N,
+///                min_motion_m}
 ///   supervisor:  force_ceiling_N, release_force_N, retract_speed_m_per_s,
 ///                max_linear_speed_m_per_s, max_angular_speed_rad_per_s,
 ///                max_linear_acceleration_m_per_s2, max_angular_acceleration_rad_per_s2,
 ///                max_tilt_rad, max_indentation_m, force_timeout_s, robot_timeout_s,
-///                haptic_timeout_s, rf_timeout_s, max_consecutive_overruns
+///                haptic_timeout_s, rf_timeout_s, max_consecutive_overruns,
+///                workspace_min_br, workspace_max_br (default: the phantom's box)
 ///   haptic:      hand_mass_kg, hand_stiffness_N_per_m,
 ///                hand_damping_N_s_per_m, max_force_N, k_reference_N_per_m,
 ///                k_min_N_per_m, k_max_N_per_m, roi_width_m, roi_height_m,
-///                motion_scale
+///                motion_scale, paper_literal_force, plain_mean, min_confidence,
+///                min_valid_weight_fraction, axis_sign_x, axis_sign_y,
+///                reference_modulus_Pa, contact_width_m, min_strain,
+///                stiffness_time_constant_s, max_stiffness_rate_N_per_m_per_s,
+///                max_force_step_N, stale_after_s, fade_s, max_damping_N_s_per_m
 ///   elasto:      window_length_m, window_overlap, strain_kernel_length_m,
 ///                min_correlation, pairing (consecutive|band|persistence),
 ///                band_min_strain, band_max_strain, history_frames,
-///                score_every_frames, min_valid_fraction
+///                score_every_frames, min_valid_fraction, interpolator
+///                (parabolic|cosine), pool_half_lines, max_displacement_m,
+///                max_guided_steps, coarse_pass_lines, persistence_weight,
+///                persistence_min_mean_strain
 ///   operator:    palpation_start_s, teleoperation_button_s,
 ///                handler_segments [{start_s, end_s, translation_m, rotation_tu_rad}],
 ///                haptic_button_s, haptic_path {start_s, side_m, positions,
@@ -133,6 +143,7 @@ struct SessionConfig {
   bool online_stiffness = false;
   control::StiffnessEstimatorParams stiffness_estimator{};
   SupervisorParams supervisor{};
+  bool workspace_given = false; ///< supervisor.workspace_*_br in the file; else the scenario's phantom box
   sim::SimulatedHapticParams hand{};
   haptics::RendererParams renderer{};
   haptics::StiffnessParams stiffness{};
