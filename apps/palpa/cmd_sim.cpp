@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 
 #include "commands.hpp"
+#include "console_observer.hpp"
 #include "palpa/runtime/session.hpp"
 
 namespace palpa::apps {
@@ -120,8 +121,9 @@ void add_sim(CLI::App& app, CommandList& commands) {
     so.figures = !opt->no_figures;
     so.stop = &g_stop;
     so.progress = &std::cout;
+    std::unique_ptr<ConsoleObserver> console;
     if (opt->ui) {
-      runtime::ConsoleOptions c;
+      ConsoleOptions c;
       c.bind = opt->bind;
       c.port = opt->port;
       c.web_root = opt->web_root.empty() ? default_web_root() : std::filesystem::path(opt->web_root);
@@ -130,14 +132,18 @@ void add_sim(CLI::App& app, CommandList& commands) {
                                  (c.web_root / "index.html").string() +
                                  "): run scripts/setup.sh, or give --web-root");
       }
-      so.console = c;
-      so.on_console_ready = [](const std::string& url) {
+      c.on_ready = [](const std::string& url) {
         std::cout << "sim: console at " << url << " (Ctrl-C ends the session)\n" << std::flush;
       };
+      c.progress = &std::cout;
+      cfg.duration_s = c.default_duration_s; // cut by --duration
+      so.realtime = true;
+      console = std::make_unique<ConsoleObserver>(std::move(c));
+      so.observer = console.get();
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    const double planned = opt->ui ? runtime::ConsoleOptions{}.default_duration_s : cfg.duration_s;
+    const double planned = cfg.duration_s;
     std::cout << fmt::format("sim: {} -> {} ({} s simulated{})\n", scenario.string(), so.out_dir.string(),
                              so.duration_s ? std::min(*so.duration_s, planned) : planned,
                              opt->ui       ? ", paced in real time, driven from the console"

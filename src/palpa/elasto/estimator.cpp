@@ -400,6 +400,37 @@ Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
   return Status::ok;
 }
 
+bool strain_confidence(const Workspace& ws, io::FloatMap& out) noexcept {
+  const io::FloatMap& st = ws.strain;
+  const io::FloatMap& corr = ws.correlation;
+  const int kk = ws.grid().kernel_windows;
+  if (out.data.size() != st.data.size() || corr.lines != st.lines || corr.samples != st.samples + kk - 1) {
+    return false;
+  }
+  out.geometry = st.geometry;
+  out.lines = st.lines;
+  out.samples = st.samples;
+  out.offset[0] = st.offset[0];
+  out.offset[1] = st.offset[1];
+  out.spacing[0] = st.spacing[0];
+  out.spacing[1] = st.spacing[1];
+  out.frame_id = st.frame_id;
+  const auto n_strain = static_cast<std::size_t>(st.samples);
+  const auto n_win = static_cast<std::size_t>(corr.samples);
+  for (std::size_t u = 0; u < static_cast<std::size_t>(st.lines); ++u) {
+    const float* c = corr.data.data() + u * n_win;
+    float* o = out.data.data() + u * n_strain;
+    for (std::size_t j = 0; j < n_strain; ++j) {
+      float lowest = c[j];
+      for (std::size_t i = 1; i < static_cast<std::size_t>(kk); ++i) {
+        lowest = std::isnan(c[j + i]) || c[j + i] < lowest ? c[j + i] : lowest;
+      }
+      o[j] = std::isnan(c[j]) ? std::numeric_limits<float>::quiet_NaN() : lowest;
+    }
+  }
+  return true;
+}
+
 double mean_valid(const io::FloatMap& m) noexcept {
   double sum = 0.0;
   std::size_t count = 0;

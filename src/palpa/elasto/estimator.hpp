@@ -181,6 +181,13 @@ private:
 [[nodiscard]] Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
                               const io::RfFrame& post, double prestretch_strain = 0.0) noexcept;
 
+/// Confidence of each strain estimate of the last estimate(): the lowest
+/// peak NCC (ws.correlation) over the K displacement estimates its LS kernel
+/// uses, on the grid of ws.strain (NaN where one of them has no peak). `out`
+/// must hold as many values as ws.strain; its grid is set to that of
+/// ws.strain. Returns false (out untouched) otherwise. noexcept, no allocation.
+bool strain_confidence(const Workspace& ws, io::FloatMap& out) noexcept;
+
 /// Mean of the valid values of ws.strain (NaN if none). noexcept, no allocation.
 [[nodiscard]] double mean_valid(const io::FloatMap& m) noexcept;
 

@@ -67,6 +67,10 @@ public:
   /// Physical strain of the last chosen pair (consecutive, band), or the
   /// persistence average of normalised strain (persistence).
   [[nodiscard]] const io::FloatMap& output() const noexcept;
+  /// Confidence of output() (strain_confidence() of its pair: for persistence
+  /// pairing, of the newest consecutive pair, the average has none of its
+  /// own) into `out`, sized like output(). noexcept, no allocation.
+  bool confidence(io::FloatMap& out) const noexcept { return strain_confidence(ws_, out); }
 
 private:
   const io::RfFrame& frame_at(std::uint64_t index) const noexcept;

@@ -3,18 +3,17 @@
 /// The closed-loop simulated session (`palpa sim`): the paper's whole
 /// experiment on the simulated world, nothing mocked between the parts.
 ///
-/// Wiring (DESIGN.md data flow), each part behind its hw interface:
-///   SimulatedRobot (URDF + KDL, DLS, actuator lag)  ── hw::ProbeRobot
-///   SimulatedForceSensor (contact + gravity + bias + noise) ── hw::ForceSensor
-///   SimulatedScanner (RF synthesis of the deformed phantom) ── hw::UltrasoundScanner
-///   SimulatedHaptic (Virtuose-like device + scripted hand) ── hw::HapticDevice
-///   the world: phantom FEM contact (ContactSolver), re-solved when the
-///   imaging section moves; its force feeds the sensor.
-/// The product side reads only the interfaces: gravity/bias compensation
-/// (calibrated at start-up by least squares over static poses), the fused
-/// controller (Eq. 1-11, optional online K), the supervisor, the mode
-/// machine, the elastography sequence on every RF frame, the haptic
-/// renderer on the published elastogram.
+/// Wiring (DESIGN.md data flow): the simulated world (SimWorld,
+/// sim_world.hpp: robot, force sensor, haptic device with the scripted hand,
+/// scanner with its RF synthesis, phantom FEM contact, faults, scripted
+/// operator, truth) provides the hw interfaces; the product is the control
+/// loop (ControlLoop, control_loop.hpp: gravity/bias compensation calibrated
+/// at start-up, the fused controller Eq. 1-11 with optional online K, the
+/// supervisor, the mode machine, the haptic renderer) and the imaging
+/// pipeline (ImagingPipeline, imaging.hpp), which publishes elastograms to
+/// the haptic renderer through a lock-free latest-value buffer. run_session
+/// puts them on one timeline; an observer (SessionObserver, e.g. the web
+/// console) attaches from outside the runtime.
 ///
 /// Clock. One simulated clock; control and haptic ticks at 1 kHz, RF frames
 /// at rf.frame_rate_hz. Deterministic lock-step by default: the imaging
@@ -28,14 +27,15 @@
 /// ticks that start late as overruns for the supervisor).
 ///
 /// Allocation: the control and haptic steps of a tick allocate nothing
-/// (rows go to storage reserved for the whole run, events to fixed arrays,
-/// all formatted after the loop). The simulated world is not product code:
+/// (ControlLoop.PalpatesOnFakeBackendsAndStepDoesNotAllocate; rows go to storage reserved for the
+/// whole run, events to fixed arrays, all formatted after the loop). The simulated world is not product code:
 /// its FEM re-solve, when the probe has moved, allocates a new solution.
 ///
 /// Start-up: gravity/bias calibration (probe in the air, static poses), not
 /// logged; the timeline (t = 0 in telemetry) starts after it.
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -44,19 +44,72 @@
 #include <string>
 #include <vector>
 
+#include "palpa/haptics/renderer.hpp"
+#include "palpa/hw/interfaces.hpp"
+#include "palpa/io/image.hpp"
+#include "palpa/kinematics/robot_kinematics.hpp"
 #include "palpa/runtime/session_config.hpp"
 
 namespace palpa::runtime {
 
-/// `palpa sim --ui`: the session serves the web console (web/PROTOCOL.md),
-/// paced in real time, and the scripted operator is off: the session waits in
-/// Idle and the person drives it from the browser (commands, the virtual
-/// handler in place of the simulated hand and haptic device).
-struct ConsoleOptions {
-  std::string bind = "127.0.0.1";
-  unsigned short port = 8080;        ///< 0: any free port
-  std::filesystem::path web_root;    ///< the built front-end (web/dist)
-  double default_duration_s = 600.0; ///< without --duration, the session ends after this
+class ControlLoop;
+struct TickOutput;
+class OperatorPort;
+class ImagingObserver;
+
+/// What an observer may know of the session at configure time.
+struct SessionView {
+  const SessionConfig& config;
+  const kinematics::RobotKinematics& kinematics;
+  const io::RfFrame& frame_template;
+  const io::FloatMap& strain_template;
+  double clock0_s = 0.0; ///< session clock at timeline t = 0
+};
+
+/// One control tick as an observer sees it (control thread, after the step).
+struct TickView {
+  double t_s = 0.0;
+  double clock_s = 0.0;
+  const TickOutput& out;
+  const ControlLoop& loop;
+  double f_true_N = 0.0;
+  int rf_frames = 0;
+  const haptics::Elastogram* elastogram = nullptr; ///< the one the haptic loop rendered from
+  double tick_us = 0.0;                            ///< wall time of the control step
+};
+
+/// Something attached to the session from outside the runtime, e.g. the web
+/// console of `palpa sim --ui` (apps/palpa/console_observer.hpp). It may
+/// replace the simulated haptic device and the scripted operator, see every
+/// RF frame on the imaging thread and every tick on the control thread.
+/// Hooks on the control thread are noexcept and must not block.
+class SessionObserver {
+public:
+  SessionObserver() = default;
+  SessionObserver(const SessionObserver&) = delete;
+  SessionObserver& operator=(const SessionObserver&) = delete;
+  SessionObserver(SessionObserver&&) = delete;
+  SessionObserver& operator=(SessionObserver&&) = delete;
+  virtual ~SessionObserver() = default;
+
+  /// Configure time (may throw): e.g. start a server.
+  virtual void on_configured(const SessionView& /*view*/) {}
+  /// The haptic device the product uses instead of the simulated one (or null).
+  [[nodiscard]] virtual hw::HapticDevice* haptic_device() noexcept { return nullptr; }
+  /// The operator instead of the scenario's timeline (or null).
+  [[nodiscard]] virtual OperatorPort* operator_port() noexcept { return nullptr; }
+  /// Sees every RF frame on the imaging thread (or null).
+  [[nodiscard]] virtual ImagingObserver* imaging_observer() noexcept { return nullptr; }
+  /// The timeline starts now (wall clock).
+  virtual void on_timeline_start(std::chrono::steady_clock::time_point /*wall0*/) noexcept {}
+  /// Before each control step.
+  virtual void before_tick(double /*clock_s*/) noexcept {}
+  /// After each control step.
+  virtual void after_tick(const TickView& /*v*/) noexcept {}
+  /// Telemetry rows are kept only while this is true.
+  [[nodiscard]] virtual bool recording() const noexcept { return true; }
+  /// After the loop: lines for report.md.
+  virtual void on_end(std::vector<std::string>& /*notes*/) {}
 };
 
 struct SessionOptions {
@@ -68,8 +121,7 @@ struct SessionOptions {
   bool figures = true;                     ///< run gnuplot for the PNG figures
   const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
   std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set
-  std::optional<ConsoleOptions> console;   ///< serve the web console (implies realtime)
-  std::function<void(const std::string& url)> on_console_ready; ///< called once it listens
+  SessionObserver* observer = nullptr;     ///< e.g. the web console (not owned)
 };
 
 struct SessionResult {
@@ -80,9 +132,7 @@ struct SessionResult {
   long telemetry_rows = 0;
   int rf_frames = 0;
   bool interrupted = false;
-  std::vector<std::string> files;           ///< written into out_dir
-  std::uint64_t console_images_sent = 0;    ///< image messages sent to viewers (all of them)
-  std::uint64_t console_telemetry_sent = 0; ///< telemetry messages sent to viewers
+  std::vector<std::string> files; ///< written into out_dir
 };
 
 /// Runs a whole session and writes the run folder: telemetry.csv,

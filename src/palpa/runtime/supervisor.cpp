@@ -24,6 +24,9 @@ const char* to_string(Fault f) noexcept {
   case Fault::operator_stop: return "operator_stop";
   case Fault::robot_stale: return "robot_stale";
   case Fault::indentation_limit: return "indentation_limit";
+  case Fault::force_fault: return "force_fault";
+  case Fault::robot_fault: return "robot_fault";
+  case Fault::robot_command_fault: return "robot_command_fault";
   }
   return "unknown";
 }
@@ -168,7 +171,17 @@ const SupervisorOutput& Supervisor::step(const SupervisorInput& in) noexcept {
   } else {
     out_.consecutive_overruns = 0;
   }
-  // Faults, in order of severity of the reaction.
+  // Faults, in order of severity of the reaction. A device's own fault report
+  // names the cause before the symptoms it brings (no data, a stale stamp).
+  if (in.force_status == hw::Status::fault) {
+    enter(Fault::force_fault);
+  }
+  if (in.robot_status == hw::Status::fault) {
+    enter(Fault::robot_fault);
+  }
+  if (in.robot_write_status == hw::Status::fault) {
+    enter(Fault::robot_command_fault);
+  }
   const bool force_finite = std::isfinite(in.f_meas_N) && std::isfinite(in.force_stamp_s);
   if (force_finite && in.f_meas_N > p_.force_ceiling_N) {
     enter(Fault::force_ceiling);
@@ -207,7 +220,7 @@ const SupervisorOutput& Supervisor::step(const SupervisorInput& in) noexcept {
   }
   // Degraded modes (no SafeStop), latched until reset().
   if ((in.teleoperation_active || in.haptics_active) &&
-      !(in.t_s - in.haptic_stamp_s <= p_.haptic_timeout_s)) {
+      (in.haptic_status == hw::Status::fault || !(in.t_s - in.haptic_stamp_s <= p_.haptic_timeout_s))) {
     out_.haptic_lost = true;
   }
   if (out_.haptic_lost || (in.haptics_active && !(in.t_s - in.rf_stamp_s <= p_.rf_timeout_s))) {

@@ -19,11 +19,15 @@
 ///    taken once per engagement, when the force first exceeds
 ///    `contact_force_N`, and kept until reset(): re-taking it whenever the
 ///    force falls would follow a drifting sensor down;
+///  - a device that reports hw::Status::fault, whatever its stamp: the force
+///    sensor (`force_fault`), the robot's state read (`robot_fault`) or its
+///    command write (`robot_command_fault`): SafeStop, hold still;
 ///  - force data stale (older than `force_timeout_s`) or non-finite, robot
 ///    state stale (older than `robot_timeout_s`), a non-finite command or
 ///    pose, `max_consecutive_overruns` missed periods in a row, an operator
 ///    stop: SafeStop, hold still (zero twist);
-///  - haptic data stale (older than `haptic_timeout_s`) while teleoperation
+///  - haptic data stale (older than `haptic_timeout_s`) or the haptic device
+///    reporting hw::Status::fault while teleoperation
 ///    or haptic feedback uses the device: degraded, `haptic_lost`: the
 ///    teleoperation stops, palpation holds F0, the haptic force fades;
 ///  - during haptic feedback, no new elastogram for `rf_timeout_s`: degraded,
@@ -39,6 +43,7 @@
 #include <cstdint>
 
 #include "palpa/geometry/se3.hpp"
+#include "palpa/hw/device.hpp"
 
 namespace palpa::runtime {
 
@@ -53,6 +58,9 @@ enum class Fault : std::uint8_t {
   operator_stop,
   robot_stale,
   indentation_limit,
+  force_fault,         ///< the force sensor reported Status::fault
+  robot_fault,         ///< the robot's state read reported Status::fault
+  robot_command_fault, ///< the robot's command write reported Status::fault
 };
 [[nodiscard]] const char* to_string(Fault f) noexcept;
 
@@ -93,6 +101,13 @@ struct SupervisorInput {
   bool stop_requested = false; ///< operator stop
   geometry::Matrix4 br_M_cp = geometry::Matrix4::Identity();
   geometry::Vector6 v_cmd = geometry::Vector6::Zero(); ///< the controller's v_p, in F_cp
+  /// The devices' cyclic statuses of this tick (robot_write: the previous
+  /// tick's command). Only `fault` is acted on here: stale data are judged by
+  /// their stamps, invalid force data arrive as a non-finite force.
+  hw::Status force_status = hw::Status::ok;
+  hw::Status robot_status = hw::Status::ok;
+  hw::Status robot_write_status = hw::Status::ok;
+  hw::Status haptic_status = hw::Status::ok; ///< read or force write of the haptic device
 };
 
 struct SupervisorOutput {
