@@ -63,6 +63,63 @@ TEST(SessionConfig, OverridesReplaceAndCreateKeys) {
   EXPECT_DOUBLE_EQ(c.world.phantom.background_modulus_pa, 30000.0); // the world sections see them too
 }
 
+// Every product option reaches its params struct from the YAML (issue 16, item 6).
+TEST(SessionConfig, EveryProductOptionIsReachable) {
+  const auto o = [](const char* text) { return runtime::parse_override(text); };
+  const auto c = runtime::load_session_config(
+      kScenario,
+      {o("control.paper_literal_L_theta_u=true"), o("control.pinv_relative_tolerance=1e-8"),
+       o("control.online_stiffness.min_force_N=0.8"), o("haptic.paper_literal_force=true"),
+       o("haptic.plain_mean=true"), o("haptic.min_confidence=0.6"), o("haptic.axis_sign_x=-1"),
+       o("haptic.fade_s=0.5"), o("haptic.reference_modulus_Pa=4000"), o("elasto.interpolator=parabolic"),
+       o("elasto.pool_half_lines=2"), o("elasto.max_guided_steps=6"), o("elasto.persistence_weight=0.5"),
+       o("supervisor.workspace_min_br=[0.3, -0.2, 0.0]"), o("supervisor.workspace_max_br=[0.7, 0.2, 0.4]")});
+  EXPECT_TRUE(c.controller.teleoperation.paper_literal_L_theta_u);
+  EXPECT_DOUBLE_EQ(c.controller.pinv_relative_tolerance, 1e-8);
+  EXPECT_DOUBLE_EQ(c.stiffness_estimator.min_force_N, 0.8);
+  EXPECT_TRUE(c.renderer.paper_literal_force);
+  EXPECT_TRUE(c.virtual_probe.plain_mean);
+  EXPECT_DOUBLE_EQ(c.virtual_probe.min_confidence, 0.6);
+  EXPECT_DOUBLE_EQ(c.virtual_probe.axis_sign_x, -1.0);
+  EXPECT_DOUBLE_EQ(c.renderer.fade_s, 0.5);
+  EXPECT_DOUBLE_EQ(c.stiffness.reference_modulus_Pa, 4000.0);
+  EXPECT_EQ(c.elasto.estimator.interpolator, elasto::Interpolator::parabolic);
+  EXPECT_EQ(c.elasto.estimator.pool_half_lines, 2);
+  EXPECT_EQ(c.elasto.estimator.max_guided_steps, 6);
+  EXPECT_DOUBLE_EQ(c.elasto.sequence.persistence_weight, 0.5);
+  EXPECT_TRUE(c.workspace_given);
+  EXPECT_DOUBLE_EQ(c.supervisor.workspace_max_br.z(), 0.4);
+  // Without the keys the workspace is the scenario's phantom box.
+  const auto d = runtime::load_session_config(kScenario);
+  EXPECT_FALSE(d.workspace_given);
+  const double hx = 0.5 * d.world.phantom.size_m.x() + 0.02;
+  EXPECT_NEAR(d.supervisor.workspace_max_br.x() - d.supervisor.workspace_min_br.x(), 2.0 * hx, 1e-12);
+  EXPECT_NEAR(d.supervisor.workspace_max_br.z(), d.robot.phantom_top_center_br_m.z() + 0.20, 1e-12);
+}
+
+TEST(SessionConfig, NewOptionsAreRangeCheckedByKey) {
+  struct Case {
+    const char* key;
+    const char* value;
+    const char* expect;
+  };
+  for (const Case& k : {
+           Case{"elasto.pool_half_lines", "5", "elasto.pool_half_lines"},
+           Case{"elasto.interpolator", "cubic", "one of: parabolic, cosine"},
+           Case{"haptic.axis_sign_y", "0.5", "haptic.axis_sign_y"},
+           Case{"haptic.min_confidence", "2", "haptic.min_confidence"},
+           Case{"haptic.fade_s", "0", "haptic.fade_s"},
+           Case{"haptic.plain_mean", "maybe", "haptic.plain_mean"},
+           Case{"control.pinv_relative_tolerance", "0", "control.pinv_relative_tolerance"},
+           Case{"elasto.max_displacement_m", "1", "elasto.max_displacement_m"},
+           Case{"supervisor.workspace_min_br", "[0, 0, 0]", "supervisor.workspace_max_br"}, // both or neither
+       }) {
+    const std::string msg = with(k.key, k.value);
+    EXPECT_NE(msg.find(k.expect), std::string::npos) << k.key << "=" << k.value << " -> '" << msg << "'";
+    EXPECT_NE(msg.find("paper.yaml"), std::string::npos) << msg;
+  }
+}
+
 TEST(SessionConfig, MalformedOverridesAreRejected) {
   for (const char* bad : {"noequals", "=3", "a..b=1", "a.b=", ".a=1", "a b=1"}) {
     const std::string msg = error_of([&] { (void)runtime::parse_override(bad); });
