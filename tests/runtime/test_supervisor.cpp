@@ -292,3 +292,128 @@ TEST(Supervisor, StepDoesNotAllocate) {
   EXPECT_EQ(counter.count(), 0u);
   EXPECT_TRUE(std::isfinite(sink));
 }
+
+// ---- missed periods by cause (the policy that tells jitter from a stall that matters)
+
+namespace {
+// The robot still, the probe in the air: the console before Take control.
+SupervisorInput idle_in_air(double t) {
+  SupervisorInput in = nominal(t);
+  in.f_meas_N = 0.0;
+  in.v_cmd.setZero();
+  return in;
+}
+long by_cause(const Supervisor& s, runtime::OverrunCause c) {
+  return s.last().overruns_by_cause[static_cast<std::size_t>(c)];
+}
+} // namespace
+
+TEST(SupervisorOverrunPolicy, JitterWithTheRobotStillAndOutOfContactIsCountedNotAStop) {
+  SupervisorParams p;
+  p.max_consecutive_overruns = 5;
+  Supervisor s(p);
+  for (int k = 0; k < 200; ++k) {
+    auto in = idle_in_air(1e-3 * k);
+    in.missed_periods = 3; // every tick late by 3 periods: far beyond 5 in a row
+    ASSERT_FALSE(s.step(in).safe_stop) << k;
+  }
+  EXPECT_EQ(s.last().total_overruns, 600);
+  EXPECT_EQ(by_cause(s, runtime::OverrunCause::idle), 600);
+  EXPECT_EQ(by_cause(s, runtime::OverrunCause::in_contact), 0);
+  EXPECT_EQ(by_cause(s, runtime::OverrunCause::moving), 0);
+  EXPECT_EQ(s.last().consecutive_overruns, 0);
+  EXPECT_EQ(s.last().v_cp.norm(), 0.0);
+}
+
+TEST(SupervisorOverrunPolicy, TheStrictPolicyStopsOnIdleJitterToo) {
+  SupervisorParams p;
+  p.max_consecutive_overruns = 5;
+  p.idle_overruns_stop = true;
+  Supervisor s(p);
+  auto in = idle_in_air(0.01);
+  in.missed_periods = 5;
+  EXPECT_TRUE(s.step(in).safe_stop);
+  EXPECT_EQ(s.last().fault, Fault::overrun);
+  EXPECT_EQ(by_cause(s, runtime::OverrunCause::idle), 5);
+}
+
+TEST(SupervisorOverrunPolicy, AStallInContactStopsAsBefore) {
+  SupervisorParams p;
+  p.max_consecutive_overruns = 5;
+  Supervisor s(p);
+  auto in = idle_in_air(0.05);
+  in.f_meas_N = 1.5;      // just above contact_force_N (1 N), robot still
+  in.missed_periods = 50; // the control_stall fault: 50 ms
+  EXPECT_TRUE(s.step(in).safe_stop);
+  EXPECT_EQ(s.last().fault, Fault::overrun);
+  EXPECT_EQ(by_cause(s, runtime::OverrunCause::in_contact), 50);
+  EXPECT_EQ(by_cause(s, runtime::OverrunCause::idle), 0);
+}
+
+TEST(SupervisorOverrunPolicy, AStallWhileCommandedToMoveInTheAirStops) {
+  SupervisorParams p;
+  p.max_consecutive_overruns = 5;
+  {
+    Supervisor s(p);
+    auto in = idle_in_air(0.05);
+    in.v_cmd(1) = 0.005; // approaching the tissue along y_cp
+    in.missed_periods = 5;
+    EXPECT_TRUE(s.step(in).safe_stop);
+    EXPECT_EQ(by_cause(s, runtime::OverrunCause::moving), 5);
+  }
+  {
+    // The last twist sent was a rotation; the new command is zero: the robot
+    // may still be turning when the periods were missed.
+    Supervisor s(p);
+    auto in = idle_in_air(0.0);
+    in.v_cmd(5) = 0.002; // rad/s, over still_angular_speed_rad_per_s
+    (void)s.step(in);
+    ASSERT_GT(s.last().v_cp.norm(), 0.0);
+    auto late = idle_in_air(0.01);
+    late.missed_periods = 6;
+    EXPECT_TRUE(s.step(late).safe_stop);
+    EXPECT_EQ(by_cause(s, runtime::OverrunCause::moving), 6);
+  }
+  {
+    // Under the still threshold: idle.
+    Supervisor s(p);
+    auto in = idle_in_air(0.05);
+    in.v_cmd(1) = 0.5e-4;
+    in.missed_periods = 50;
+    EXPECT_FALSE(s.step(in).safe_stop);
+    EXPECT_EQ(by_cause(s, runtime::OverrunCause::idle), 50);
+  }
+}
+
+TEST(SupervisorOverrunPolicy, IdleJitterDoesNotCountTowardsAStopInContact) {
+  SupervisorParams p;
+  p.max_consecutive_overruns = 5;
+  Supervisor s(p);
+  auto a = idle_in_air(0.01);
+  a.missed_periods = 4; // idle: not in the row
+  EXPECT_FALSE(s.step(a).safe_stop);
+  auto b = nominal(0.02);
+  b.missed_periods = 4; // in contact: 4 in a row, under 5
+  EXPECT_FALSE(s.step(b).safe_stop);
+  EXPECT_EQ(s.last().consecutive_overruns, 4);
+  auto c = nominal(0.021);
+  c.missed_periods = 1; // the fifth: stop
+  EXPECT_TRUE(s.step(c).safe_stop);
+  EXPECT_EQ(s.last().total_overruns, 9);
+}
+
+TEST(SupervisorOverrunPolicy, ANonFiniteForceCountsAsContact) {
+  SupervisorParams p;
+  Supervisor s(p);
+  auto in = idle_in_air(0.01);
+  in.f_meas_N = std::numeric_limits<double>::quiet_NaN();
+  in.missed_periods = 2;
+  (void)s.step(in);
+  EXPECT_EQ(by_cause(s, runtime::OverrunCause::in_contact), 2);
+}
+
+TEST(SupervisorOverrunPolicy, RejectsANonPositiveStillThreshold) {
+  SupervisorParams p;
+  p.still_linear_speed_m_per_s = 0.0;
+  EXPECT_THROW(p.validate(), std::invalid_argument);
+}

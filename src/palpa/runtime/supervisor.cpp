@@ -28,6 +28,15 @@ const char* to_string(Fault f) noexcept {
   return "unknown";
 }
 
+const char* to_string(OverrunCause c) noexcept {
+  switch (c) {
+  case OverrunCause::in_contact: return "in_contact";
+  case OverrunCause::moving: return "moving";
+  case OverrunCause::idle: return "idle";
+  }
+  return "unknown";
+}
+
 const char* degraded_name(const SupervisorOutput& o) noexcept {
   if (o.haptic_lost) {
     return "haptic_lost";
@@ -66,6 +75,8 @@ void SupervisorParams::validate() const {
   positive("haptic_timeout_s", haptic_timeout_s);
   positive("rf_timeout_s", rf_timeout_s);
   require(max_consecutive_overruns >= 1, "max_consecutive_overruns", max_consecutive_overruns, ">= 1");
+  positive("still_linear_speed_m_per_s", still_linear_speed_m_per_s);
+  positive("still_angular_speed_rad_per_s", still_angular_speed_rad_per_s);
 }
 
 Supervisor::Supervisor(const SupervisorParams& p) : p_(p) {
@@ -97,6 +108,18 @@ bool Supervisor::reset(double f_meas_N) noexcept {
     v_prev_.setZero();
   }
   return true;
+}
+
+OverrunCause Supervisor::overrun_cause(const SupervisorInput& in, bool force_finite) const noexcept {
+  // A non-finite force may hide a contact: it counts as one.
+  if (!force_finite || in.f_meas_N > p_.contact_force_N) {
+    return OverrunCause::in_contact;
+  }
+  const auto moves = [&](const Vector6& v) {
+    return !v.allFinite() || v.head<3>().norm() > p_.still_linear_speed_m_per_s ||
+           v.tail<3>().norm() > p_.still_angular_speed_rad_per_s;
+  };
+  return moves(v_prev_) || moves(in.v_cmd) ? OverrunCause::moving : OverrunCause::idle;
 }
 
 Vector6 Supervisor::shape(const SupervisorInput& in) noexcept {
@@ -161,15 +184,22 @@ Vector6 Supervisor::shape(const SupervisorInput& in) noexcept {
 
 const SupervisorOutput& Supervisor::step(const SupervisorInput& in) noexcept {
   out_.limited = false;
-  // Overrun bookkeeping: every missed period counts.
+  const bool force_finite = std::isfinite(in.f_meas_N) && std::isfinite(in.force_stamp_s);
+  // Overrun bookkeeping: every missed period is counted by cause; those that
+  // matter (in contact, or the robot commanded to move) count in a row.
   if (in.missed_periods > 0) {
-    out_.consecutive_overruns += in.missed_periods;
+    const OverrunCause cause = overrun_cause(in, force_finite);
     out_.total_overruns += in.missed_periods;
+    out_.overruns_by_cause[static_cast<std::size_t>(cause)] += in.missed_periods;
+    if (cause != OverrunCause::idle || p_.idle_overruns_stop) {
+      out_.consecutive_overruns += in.missed_periods;
+    } else {
+      out_.consecutive_overruns = 0;
+    }
   } else {
     out_.consecutive_overruns = 0;
   }
   // Faults, in order of severity of the reaction.
-  const bool force_finite = std::isfinite(in.f_meas_N) && std::isfinite(in.force_stamp_s);
   if (force_finite && in.f_meas_N > p_.force_ceiling_N) {
     enter(Fault::force_ceiling);
     retracting_ = true;

@@ -21,8 +21,20 @@
 ///    force falls would follow a drifting sensor down;
 ///  - force data stale (older than `force_timeout_s`) or non-finite, robot
 ///    state stale (older than `robot_timeout_s`), a non-finite command or
-///    pose, `max_consecutive_overruns` missed periods in a row, an operator
-///    stop: SafeStop, hold still (zero twist);
+///    pose, `max_consecutive_overruns` missed periods in a row that matter
+///    (below), an operator stop: SafeStop, hold still (zero twist);
+///  - missed control periods, by cause (OverrunCause, counted in
+///    `overruns_by_cause`): a period missed while the probe is in contact
+///    (force above `contact_force_N`) or while the robot is commanded to move
+///    (the last twist sent or the new command faster than
+///    `still_linear_speed_m_per_s` / `still_angular_speed_rad_per_s`)
+///    matters: it counts towards `max_consecutive_overruns` (a stalled
+///    control thread, e.g. the `control_stall` fault during palpation, gives
+///    SafeStop as before). A period missed with the robot still and out of
+///    contact is scheduling jitter: nothing moves and nothing touches the
+///    patient (the robot's command watchdog holds the arm whatever the
+///    product does), so it is counted as `idle` and does not stop the
+///    session, unless `idle_overruns_stop` restores the strict policy;
 ///  - haptic data stale (older than `haptic_timeout_s`) while teleoperation
 ///    or haptic feedback uses the device: degraded, `haptic_lost`: the
 ///    teleoperation stops, palpation holds F0, the haptic force fades;
@@ -36,6 +48,8 @@
 /// configure-time: the constructor validates (throws std::invalid_argument);
 /// step() is real-time safe (noexcept, fixed-size, no allocation).
 
+#include <array>
+#include <cstddef>
 #include <cstdint>
 
 #include "palpa/geometry/se3.hpp"
@@ -56,6 +70,15 @@ enum class Fault : std::uint8_t {
 };
 [[nodiscard]] const char* to_string(Fault f) noexcept;
 
+/// Why a missed control period was counted (SupervisorOutput::overruns_by_cause).
+enum class OverrunCause : std::uint8_t {
+  in_contact, ///< force above contact_force_N: matters
+  moving,     ///< out of contact, robot commanded to move: matters
+  idle,       ///< robot still, out of contact: scheduling jitter, no SafeStop
+};
+inline constexpr std::size_t kOverrunCauseCount = 3;
+[[nodiscard]] const char* to_string(OverrunCause c) noexcept;
+
 struct SupervisorParams {
   double rate_hz = 1000.0;
   double force_ceiling_N = 20.0;
@@ -75,7 +98,10 @@ struct SupervisorParams {
   double robot_timeout_s = 0.005;
   double haptic_timeout_s = 0.1;
   double rf_timeout_s = 0.2;
-  int max_consecutive_overruns = 5;
+  int max_consecutive_overruns = 5;         ///< missed periods in a row that matter -> SafeStop (overrun)
+  double still_linear_speed_m_per_s = 1e-4; ///< at or under this (and the angular bound) the robot is still
+  double still_angular_speed_rad_per_s = 1e-3;
+  bool idle_overruns_stop = false; ///< true: idle missed periods count towards SafeStop too (strict)
 
   void validate() const;
 };
@@ -98,13 +124,14 @@ struct SupervisorInput {
 struct SupervisorOutput {
   geometry::Vector6 v_cp = geometry::Vector6::Zero(); ///< the twist to send to the robot
   bool safe_stop = false;
-  Fault fault = Fault::none;  ///< latched cause while in SafeStop
-  bool haptic_lost = false;   ///< degraded, latched: haptic data stale while in use
-  bool fade_haptics = false;  ///< degraded, latched: haptic_lost, or no new elastogram in haptic feedback
-  double indentation_m = 0.0; ///< below the contact depth (0 before the first contact)
-  bool limited = false;       ///< a fixture or limit changed the command this tick
-  int consecutive_overruns = 0;
-  long total_overruns = 0;
+  Fault fault = Fault::none;    ///< latched cause while in SafeStop
+  bool haptic_lost = false;     ///< degraded, latched: haptic data stale while in use
+  bool fade_haptics = false;    ///< degraded, latched: haptic_lost, or no new elastogram in haptic feedback
+  double indentation_m = 0.0;   ///< below the contact depth (0 before the first contact)
+  bool limited = false;         ///< a fixture or limit changed the command this tick
+  int consecutive_overruns = 0; ///< missed periods that matter, in a row
+  long total_overruns = 0;      ///< every missed period, whatever the cause
+  std::array<long, kOverrunCauseCount> overruns_by_cause{}; ///< indexed by OverrunCause
 };
 
 /// The latched degraded state's name (telemetry `degraded`): "haptic_lost",
@@ -127,6 +154,7 @@ public:
 
 private:
   void enter(Fault f) noexcept;
+  [[nodiscard]] OverrunCause overrun_cause(const SupervisorInput& in, bool force_finite) const noexcept;
   geometry::Vector6 shape(const SupervisorInput& in) noexcept;
 
   SupervisorParams p_;
