@@ -2,6 +2,8 @@
 // on entry, debouncing, and the log.
 #include <gtest/gtest.h>
 
+#include "alloc_counter.hpp"
+
 #include "palpa/runtime/mode_machine.hpp"
 
 using namespace palpa::runtime;
@@ -148,10 +150,64 @@ TEST(ModeMachine, ButtonsAreDebounced) {
 TEST(ModeMachine, LogKeepsTheNewestRecordsInOrder) {
   ModeMachine mm;
   for (int i = 0; i < 300; ++i) {
-    (void)mm.request(static_cast<double>(i), ModeEvent::reset, true); // refused, logged
+    // Two different refusals in turn: each is a new record (no repeat to merge).
+    (void)mm.request(static_cast<double>(i), i % 2 == 0 ? ModeEvent::reset : ModeEvent::haptic_lost, true);
   }
   EXPECT_EQ(mm.total_records(), 300u);
   EXPECT_EQ(mm.log_size(), ModeMachine::kLogCapacity);
   EXPECT_EQ(mm.record(0).t_s, 300.0 - static_cast<double>(ModeMachine::kLogCapacity));
   EXPECT_EQ(mm.record(mm.log_size() - 1).t_s, 299.0);
+}
+
+TEST(ModeMachine, ARefusalRepeatedEveryTickIsLoggedOnceWithACount) {
+  // After Stop the haptic-lost request came every millisecond: one record.
+  ModeMachine mm = in_mode(Mode::teleoperation);
+  (void)mm.request(2.0, ModeEvent::stop, true);
+  const std::size_t before = mm.log_size();
+  for (int k = 0; k < 1000; ++k) {
+    const auto r = mm.request(2.001 + 1e-3 * k, ModeEvent::haptic_lost, true);
+    ASSERT_FALSE(r.accepted);
+    ASSERT_EQ(r.refusal, Refusal::haptic_not_in_use); // each request still gets its answer
+  }
+  ASSERT_EQ(mm.log_size(), before + 1);
+  const ModeRecord& rec = mm.record(mm.log_size() - 1);
+  EXPECT_EQ(rec.count, 1000u);
+  EXPECT_DOUBLE_EQ(rec.t_s, 2.001);
+  EXPECT_DOUBLE_EQ(rec.last_t_s, 2.001 + 0.999);
+  EXPECT_EQ(describe(rec), "t = 2.001 s: safe_stop -> safe_stop (haptic_lost), refused: the haptic device is "
+                           "not in use (x 1000 until t = 3.000 s)");
+  // The accepted transition before it is still there, alone.
+  EXPECT_EQ(mm.record(before - 1).to, Mode::safe_stop);
+  EXPECT_EQ(mm.record(before - 1).count, 1u);
+}
+
+TEST(ModeMachine, RepeatsAreMergedOnlyWhenNothingCameBetween) {
+  ModeMachine mm;
+  (void)mm.request(1.0, ModeEvent::reset, true);       // refused: not in safe stop
+  (void)mm.request(1.1, ModeEvent::reset, true);       // same: merged
+  (void)mm.request(1.2, ModeEvent::haptic_lost, true); // another refusal: new record
+  (void)mm.request(1.3, ModeEvent::reset, true);       // the first again: new record
+  ASSERT_EQ(mm.log_size(), 3u);
+  EXPECT_EQ(mm.record(0).count, 2u);
+  EXPECT_EQ(mm.record(1).count, 1u);
+  EXPECT_EQ(mm.record(2).count, 1u);
+  EXPECT_EQ(describe(mm.record(1)),
+            "t = 1.200 s: idle -> idle (haptic_lost), refused: the haptic device is not in use");
+  // An accepted transition is never merged, even when it repeats an event.
+  (void)mm.request(2.0, ModeEvent::start_palpation, true);
+  (void)mm.request(2.1, ModeEvent::stop, true);
+  (void)mm.request(2.2, ModeEvent::reset, true);
+  (void)mm.request(2.3, ModeEvent::start_palpation, true);
+  EXPECT_EQ(mm.log_size(), 7u);
+  EXPECT_EQ(describe(mm.record(3)), "t = 2.000 s: idle -> palpation (start_palpation)");
+}
+
+TEST(ModeMachine, MergingDoesNotAllocate) {
+  ModeMachine mm;
+  const palpa::test::AllocationCounter c;
+  for (int k = 0; k < 10000; ++k) {
+    (void)mm.request(1e-3 * k, ModeEvent::haptic_lost, true);
+  }
+  EXPECT_EQ(c.count(), 0u);
+  EXPECT_EQ(mm.log_size(), 1u);
 }

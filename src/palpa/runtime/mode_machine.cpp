@@ -1,5 +1,9 @@
 #include "palpa/runtime/mode_machine.hpp"
 
+#include <fmt/format.h>
+
+#include <cstdint>
+
 namespace palpa::runtime {
 
 const char* to_string(ModeEvent e) noexcept {
@@ -41,8 +45,31 @@ bool ModeMachine::Debounced::update(double t_s, bool level, double debounce_s) n
 }
 
 void ModeMachine::log(const ModeRecord& r) noexcept {
+  if (r.refusal != Refusal::none && log_count_ > 0) {
+    ModeRecord& last = log_[(log_count_ - 1) % kLogCapacity];
+    if (last.refusal == r.refusal && last.event == r.event && last.from == r.from && last.to == r.to) {
+      if (last.count < UINT32_MAX) {
+        ++last.count;
+      }
+      last.last_t_s = r.t_s;
+      return;
+    }
+  }
   log_[log_count_ % kLogCapacity] = r;
+  log_[log_count_ % kLogCapacity].last_t_s = r.t_s;
   ++log_count_;
+}
+
+std::string describe(const ModeRecord& r) {
+  std::string s = fmt::format("t = {:.3f} s: {} -> {} ({})", r.t_s, to_string(r.from), to_string(r.to),
+                              to_string(r.event));
+  if (r.refusal != Refusal::none) {
+    s += fmt::format(", refused: {}", to_string(r.refusal));
+  }
+  if (r.count > 1) {
+    s += fmt::format(" (x {} until t = {:.3f} s)", r.count, r.last_t_s);
+  }
+  return s;
 }
 
 const ModeRecord& ModeMachine::record(std::size_t i) const noexcept {

@@ -13,7 +13,9 @@
 /// the probe is in contact); a request that is not allowed is refused with a
 /// reason and changes nothing. Every accepted transition and every refusal
 /// is logged with its time and cause in a fixed-capacity ring (no
-/// allocation). The machine only decides: the returned `actions` tell the
+/// allocation); a refusal that repeats the previous record (same from, to,
+/// event and reason: a request re-sent every tick) is not logged again but
+/// counted in that record (`count`, `last_t_s`). The machine only decides: the returned `actions` tell the
 /// runtime what to do on entry (record b_M_h0 and br_M_cp0 for Eq. 3-4,
 /// stop the teleoperation term, record the haptic reference, ...).
 /// Buttons are debounced: a level must hold for `debounce_s` before its
@@ -21,6 +23,7 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 
 #include "palpa/runtime/telemetry.hpp"
 
@@ -65,7 +68,14 @@ struct ModeRecord {
   Mode to = Mode::idle;
   ModeEvent event = ModeEvent::stop;
   Refusal refusal = Refusal::none; ///< none: accepted
+  std::uint32_t count = 1;         ///< identical refusals in a row merged into this record
+  double last_t_s = 0.0;           ///< time of the last of them (= t_s when count == 1)
 };
+
+/// "t = 13.002 s: palpation -> teleoperation (button_teleoperation)", with
+/// ", refused: <reason>" and " (x N until t = ... s)" as they apply. Allocates
+/// (for reports, not the loop).
+[[nodiscard]] std::string describe(const ModeRecord& r);
 
 struct ModeResult {
   bool accepted = false;
