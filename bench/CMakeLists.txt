@@ -12,3 +12,7 @@ if(TARGET palpa_elasto_synthetic)
   palpa_add_bench(bench_elasto SOURCES bench_elasto.cpp DEPS palpa::elasto palpa_elasto_synthetic)
 endif()
 palpa_add_bench(bench_sim SOURCES bench_sim.cpp DEPS palpa::sim)
+# Not a Google Benchmark: RSS of a long run through the streaming recorder.
+add_executable(recorder_soak recorder_soak.cpp)
+target_link_libraries(recorder_soak PRIVATE palpa::runtime fmt::fmt)
+palpa_warnings(recorder_soak)

@@ -1,5 +1,5 @@
 palpa_add_test(palpa_runtime_tests SOURCES test_control_demo.cpp test_mode_machine.cpp test_supervisor.cpp test_faults.cpp
-  test_session_config.cpp test_session_metrics.cpp test_report.cpp
+  test_session_config.cpp test_session_metrics.cpp test_report.cpp test_recorder.cpp
   DEPS palpa::runtime palpa_test_support)
 # The closed-loop integration run (a 16 s shortened paper scenario).
 palpa_add_test(palpa_session_tests SOURCES test_session.cpp DEPS palpa::runtime nlohmann_json::nlohmann_json)
@@ -9,4 +9,4 @@ palpa_add_test(palpa_fault_tests SOURCES test_session_faults.cpp DEPS palpa::run
 target_include_directories(palpa_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/apps)
 # The runtime's multi-threaded tests, in their own target so scripts/tsan.sh
 # builds and runs just these under ThreadSanitizer.
-palpa_add_test(palpa_threads_tests SOURCES test_stage_worker.cpp test_session_threads.cpp DEPS palpa::runtime)
+palpa_add_test(palpa_threads_tests SOURCES test_stage_worker.cpp test_session_threads.cpp test_recorder_threads.cpp DEPS palpa::runtime)
