@@ -10,6 +10,7 @@ void register_commands(CLI::App& app, CommandList& commands) {
   add_calibrate(app, commands);
   add_elasto(app, commands);
   add_sim(app, commands);
+  add_replay(app, commands);
   add_simulate_rf(app, commands);
 }
 

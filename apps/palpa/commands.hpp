@@ -34,5 +34,6 @@ void add_calibrate(CLI::App& app, CommandList& commands);
 void add_elasto(CLI::App& app, CommandList& commands);
 void add_simulate_rf(CLI::App& app, CommandList& commands);
 void add_sim(CLI::App& app, CommandList& commands);
+void add_replay(CLI::App& app, CommandList& commands);
 
 } // namespace palpa::apps

@@ -77,3 +77,51 @@ TEST(TelemetryRecorderThreads, RowsWrittenInOrderPlusRowsDroppedArePushed) {
   EXPECT_EQ(n, rec.written());
 }
 
+#include <filesystem>
+
+#include "palpa/io/plus_sequence.hpp"
+#include "palpa/runtime/rf_recorder.hpp"
+
+TEST(RfRecorderThreads, FramesOfferedFromAWorkerAreWrittenInOrderOrCounted) {
+  const auto file = std::filesystem::path(::testing::TempDir()) / "rf_recorder_threads.igs.mha";
+  palpa::io::ProbeGeometry g;
+  constexpr int kLines = 8, kSamples = 64, kFrames = 200;
+  long offered = 0, dropped = 0, written = 0;
+  {
+    palpa::runtime::RfRecorder rec(file, g, kLines, kSamples, 4);
+    std::thread worker([&] {
+      palpa::io::RfFrame f(g, kLines, kSamples);
+      for (int k = 0; k < kFrames; ++k) {
+        for (std::size_t i = 0; i < f.data.size(); ++i) {
+          f.data[i] = static_cast<std::int16_t>((k * 31 + static_cast<int>(i)) % 30000);
+        }
+        palpa::io::SequenceFrameInfo info;
+        info.frame_number = static_cast<std::uint64_t>(k);
+        info.timestamp_s = 0.025 * k;
+        info.contact_force_N = 0.01 * k;
+        (void)rec.offer(f, info);
+      }
+    });
+    worker.join();
+    rec.close();
+    offered = rec.offered();
+    dropped = rec.dropped();
+    written = rec.written();
+  }
+  EXPECT_EQ(offered, kFrames);
+  EXPECT_EQ(written + dropped, kFrames);
+  palpa::io::PlusSequenceReader r(file);
+  ASSERT_EQ(r.frames(), written);
+  palpa::io::RfFrame got;
+  long prev = -1;
+  for (int i = 0; i < r.frames(); ++i) {
+    const auto k = static_cast<long>(r.info(i).frame_number);
+    ASSERT_GT(k, prev);
+    prev = k;
+    EXPECT_DOUBLE_EQ(r.info(i).contact_force_N, 0.01 * static_cast<double>(k));
+    r.read_frame(i, got);
+    for (std::size_t j = 0; j < got.data.size(); j += 97) {
+      ASSERT_EQ(got.data[j], static_cast<std::int16_t>((k * 31 + static_cast<long>(j)) % 30000));
+    }
+  }
+}
