@@ -78,6 +78,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     std::string bind = "127.0.0.1";
     unsigned short port = 8080;
     std::string web_root;
+    std::string record_rf;
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -100,6 +101,9 @@ void add_sim(CLI::App& app, CommandList& commands) {
   sub->add_option("--bind", opt->bind, "Console address (default 127.0.0.1, loopback only)");
   sub->add_option("--port", opt->port, "Console port (default 8080; 0 = any free port)");
   sub->add_option("--web-root", opt->web_root, "The built console (default web/dist)");
+  sub->add_option("--record-rf", opt->record_rf,
+                  "Record the RF frames with probe pose, contact force and time stamps to a PLUS sequence "
+                  "file (.igs.mha; 3D Slicer Sequences, PLUS; `palpa replay` re-runs the imaging on it)");
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -120,6 +124,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     so.figures = !opt->no_figures;
     so.stop = &g_stop;
     so.progress = &std::cout;
+    so.record_rf = opt->record_rf;
     if (opt->ui) {
       runtime::ConsoleOptions c;
       c.bind = opt->bind;
@@ -137,9 +142,12 @@ void add_sim(CLI::App& app, CommandList& commands) {
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    const double planned = opt->ui ? runtime::ConsoleOptions{}.default_duration_s : cfg.duration_s;
-    std::cout << fmt::format("sim: {} -> {} ({} s simulated{})\n", scenario.string(), so.out_dir.string(),
-                             so.duration_s ? std::min(*so.duration_s, planned) : planned,
+    const std::string planned =
+        so.duration_s ? fmt::format("{} s simulated",
+                                    opt->ui ? *so.duration_s : std::min(*so.duration_s, cfg.duration_s))
+        : opt->ui ? std::string("until stopped")
+                      : fmt::format("{} s simulated", cfg.duration_s);
+    std::cout << fmt::format("sim: {} -> {} ({}{})\n", scenario.string(), so.out_dir.string(), planned,
                              opt->ui       ? ", paced in real time, driven from the console"
                              : so.realtime ? ", paced in real time"
                                            : ", lock-step");

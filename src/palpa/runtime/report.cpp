@@ -370,6 +370,19 @@ void write_summary_json(const fs::path& file, const SessionMetrics& m, const Rep
   j["elasto_frames_scored"] = d.elasto_frames_scored;
   j["elasto_ms_per_frame"] = num(d.elasto_ms_per_frame);
   j["rf_frames"] = d.rf_frames;
+  j["telemetry_rows_written"] = d.telemetry_rows_written;
+  j["telemetry_rows_dropped"] = d.telemetry_rows_dropped;
+  j["telemetry_recorder_waits"] = d.telemetry_recorder_waits;
+  {
+    Json missed = Json::object();
+    long total = 0;
+    for (std::size_t c = 0; c < kOverrunCauseCount; ++c) {
+      missed[to_string(static_cast<OverrunCause>(c))] = d.missed_periods_by_cause[c];
+      total += d.missed_periods_by_cause[c];
+    }
+    missed["total"] = total;
+    j["missed_periods"] = missed;
+  }
 
   Json phases = Json::array();
   for (const PhaseWindow& w : d.phases) {
@@ -418,6 +431,16 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
       fmt::format("- Gravity/bias calibration: {} poses, mass {} kg, CoM ({}, {}, {}) m, force residual {} N",
                   d.calib_poses, md(d.calib_mass_kg), md(d.calib_com_m[0]), md(d.calib_com_m[1]),
                   md(d.calib_com_m[2]), md(d.calib_force_residual_N)));
+  line(fmt::format("- Telemetry rows: {} written, {} dropped (the recorder's queue was full: a paced loop "
+                   "never waits for the disk), {} waits for room (lock-step only)",
+                   d.telemetry_rows_written, d.telemetry_rows_dropped, d.telemetry_recorder_waits));
+  {
+    const auto& missed = d.missed_periods_by_cause;
+    const auto at = [&missed](OverrunCause c) { return missed[static_cast<std::size_t>(c)]; };
+    line(fmt::format("- Missed control periods by cause: {} in contact, {} moving (these count towards "
+                     "SafeStop), {} idle (robot still, out of contact: jitter, counted only)",
+                     at(OverrunCause::in_contact), at(OverrunCause::moving), at(OverrunCause::idle)));
+  }
   for (const std::string& n : d.notes) {
     line("- " + n);
   }

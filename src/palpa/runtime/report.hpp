@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "palpa/runtime/session_metrics.hpp"
+#include "palpa/runtime/supervisor.hpp"
 
 namespace palpa::runtime {
 
@@ -58,6 +59,10 @@ struct ReportData {
   int elasto_frames_scored = 0;
   double elasto_ms_per_frame = 0.0;
   int rf_frames = 0;
+  long telemetry_rows_written = 0;   ///< rows in telemetry.csv
+  long telemetry_rows_dropped = 0;   ///< rows the recorder's queue could not take (never blocks the loop)
+  long telemetry_recorder_waits = 0; ///< lock-step: times the loop waited for room (paced runs never wait)
+  std::array<long, kOverrunCauseCount> missed_periods_by_cause{}; ///< by OverrunCause (supervisor.hpp)
   std::vector<PhaseWindow> phases;
   std::vector<std::string> mode_log; ///< "t=13.002 s palpation -> teleoperation (button_teleoperation)"
   std::vector<std::string> faults;   ///< empty = none

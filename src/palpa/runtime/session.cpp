@@ -25,7 +25,11 @@
 #include "palpa/elasto/scan_convert.hpp"
 #include "palpa/haptics/virtual_probe.hpp"
 #include "palpa/runtime/mode_machine.hpp"
+#include "palpa/runtime/phase_log.hpp"
+#include "palpa/runtime/realtime.hpp"
+#include "palpa/runtime/recorder.hpp"
 #include "palpa/runtime/report.hpp"
+#include "palpa/runtime/rf_recorder.hpp"
 #include "palpa/runtime/session_metrics.hpp"
 #include "palpa/runtime/stage_worker.hpp"
 #include "palpa/runtime/telemetry.hpp"
@@ -213,7 +217,8 @@ struct TickTimes {
 /// What the imaging side needs about one acquired frame.
 struct FrameInfo {
   double t_s = 0.0;
-  sim::ScannerFault fault{}; ///< injected for this frame
+  double force_N = std::numeric_limits<double>::quiet_NaN(); ///< recorder hook (5/6): f_meas at submission
+  sim::ScannerFault fault{};                                 ///< injected for this frame
   double indentation_m = 0.0;
   Eigen::Isometry3d ph_M_cp = Eigen::Isometry3d::Identity();
   std::shared_ptr<const sim::ContactSolution> solution;
@@ -241,7 +246,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const bool ui = opt.console.has_value();
   const bool realtime = opt.realtime || ui;
   if (ui) {
-    cfg.duration_s = opt.console->default_duration_s; // cut by --duration below
+    // Until stopped (Ctrl-C) or --duration: the recorder streams, memory stays flat (recorder hook).
+    cfg.duration_s = std::numeric_limits<double>::infinity();
   }
   if (opt.seed) {
     cfg.seed = *opt.seed;
@@ -404,6 +410,13 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   std::vector<FrameInfo> frame_info(static_cast<std::size_t>(cfg.elasto.sequence.history_frames) + 4);
   FrameInfo rf_job;
   io::RfFrame elasto_in = frame_tpl;
+  // recorder hook (5/6): --record-rf: the elasto worker offers each frame it
+  // takes, with its pose and force, to a PLUS sequence file written on its own thread.
+  std::unique_ptr<RfRecorder> rf_recorder;
+  if (!opt.record_rf.empty()) {
+    rf_recorder =
+        std::make_unique<RfRecorder>(opt.record_rf, frame_tpl.geometry, frame_tpl.lines, frame_tpl.samples);
+  }
   FrameInfo elasto_job;
   std::uint64_t elasto_push_index = 0; // push order of the frame in elasto_in
   std::uint64_t last_frame_id = 0;
@@ -579,6 +592,19 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     bridge->commit_images();
   };
   const auto elasto_body = [&] {
+    if (rf_recorder) { // recorder hook (5/6)
+      io::SequenceFrameInfo fi;
+      fi.frame_number = elasto_in.frame_id;
+      fi.timestamp_s = elasto_in.timestamp_s;
+      fi.contact_force_N = elasto_job.force_N;
+      const Matrix4 br_M_cp_rec = geometry::inverse(ph_M_br) * elasto_job.ph_M_cp.matrix();
+      std::array<double, 16> m{};
+      for (std::size_t e = 0; e < m.size(); ++e) {
+        m[e] = br_M_cp_rec(static_cast<Eigen::Index>(e / 4), static_cast<Eigen::Index>(e % 4));
+      }
+      fi.probe_to_reference = io::plus_transform_from_m(m);
+      (void)rf_recorder->offer(elasto_in, fi); // a frame that finds no free buffer is counted
+    }
     const auto t_start = WallClock::now();
     const elasto::SequenceResult r = sequence.push(elasto_in);
     score.ms_sum += std::chrono::duration<double, std::milli>(WallClock::now() - t_start).count();
@@ -693,10 +719,21 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   mp.path_positions = cfg.timeline.haptic_path.positions;
   mp.repetitions = cfg.timeline.haptic_path.repetitions;
   SessionMetrics metrics(mp);
-  const long timeline_ticks = std::lround(cfg.duration_s * rate_hz);
+  const long timeline_ticks = std::isfinite(cfg.duration_s) ? std::lround(cfg.duration_s * rate_hz)
+                                                            : std::numeric_limits<long>::max();
   const long log_every = opt.log_every_tick ? 1 : std::max(1L, std::lround(cfg.log_period_s * rate_hz));
-  std::vector<SessionTelemetry> rows;
-  rows.reserve(static_cast<std::size_t>(timeline_ticks / log_every + 2));
+  // recorder hook (1/6): rows stream to telemetry.csv on the recorder's thread
+  // (fixed memory, any duration); the report's phase windows are kept as they come.
+  TelemetryRecorder telemetry(out / "telemetry.csv");
+  PhaseLog phase_log;
+  const auto log_row = [&](const SessionTelemetry& r) noexcept {
+    // Paced: never waits, a row that does not fit is counted (telemetry.dropped());
+    // lock-step (no clock to miss): waits for room, the telemetry stays complete.
+    (void)(realtime ? telemetry.push(r) : telemetry.push_or_wait(r));
+    const bool osc =
+        r.control.t_s - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
+    phase_log.add(r.control.t_s, r.control.mode, phase_of(r.control.mode, osc));
+  };
   // Events are kept in fixed storage during the loop (the mode machine's own
   // log, this array) and formatted after it: no allocation per tick.
   struct FaultEvent {
@@ -759,6 +796,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const control::GravityCalibration calib = control::calibrate(cal_samples, cfg.load.gravity_m_per_s2);
 
   // ---- the timeline -----------------------------------------------------------
+  // recorder hook (6/6): real-time scheduling for this (the control) thread in
+  // paced runs, after every worker thread exists (threads inherit SCHED_FIFO).
+  const RealtimeResult rt = realtime ? make_current_thread_realtime(cfg.realtime) : RealtimeResult{};
+  if (realtime && opt.progress != nullptr) {
+    *opt.progress << "sim: " << rt.describe() << '\n';
+  }
   const auto wall_timeline0 = WallClock::now();
   const double frame_period = scanner.frame_period_s();
   double next_frame_clock = std::ceil(clock0 / frame_period) * frame_period;
@@ -911,6 +954,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       } else {
         const Eigen::Isometry3d ph_M_cp = to_iso(ph_M_br * robot.true_state().br_M_cp);
         rf_job.t_s = next_frame_clock;
+        rf_job.force_N = row.control.f_meas_N; // recorder hook (5/6): the last tick's measured force
         rf_job.ph_M_cp = ph_M_cp;
         rf_job.indentation_m = sim::indentation_m(ph_M_cp);
         rf_job.fault.dropout = faults.active(FaultType::rf_dropout, next_frame_clock - clock0) != nullptr;
@@ -941,8 +985,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       row.control.t_s = t;
       row.f_true = f_true;
       row.injected = injected;
-      if (tick % log_every == 0) {
-        rows.push_back(row);
+      if (tick % log_every == 0 && recording) {
+        log_row(row); // recorder hook (2/6)
       }
       continue;
     }
@@ -1171,7 +1215,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
       row.indentation_m = so.indentation_m;
     }
     if (tick % log_every == 0 && recording) {
-      rows.push_back(row);
+      log_row(row); // recorder hook (2/6)
     }
     if (ui && tick % console_every == 0) {
       console::TelemetrySnapshot c;
@@ -1230,6 +1274,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   if (elasto_pending) {
     elasto_stage.wait();
   }
+  if (rt.fifo || rt.memory_locked) {
+    make_current_thread_normal(rt.memory_locked); // recorder hook (6/6): the report is not real time
+  }
   // The real-time factor is that of the timeline (the calibration before it
   // has no imaging and would flatter it).
   const double wall_s = std::chrono::duration<double>(WallClock::now() - wall_timeline0).count();
@@ -1244,22 +1291,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   result.ticks = tick + cal_ticks;
   result.rf_frames = rf_frames;
   result.interrupted = interrupted;
-  {
-    const auto file = out / "telemetry.csv";
-    std::ofstream csv(file);
-    write_session_header(csv);
-    csv << '\n';
-    for (const auto& r : rows) {
-      write_session_row(csv, r);
-      csv << '\n';
-    }
-    csv.close();
-    if (!csv) {
-      throw std::runtime_error("cannot write '" + file.string() + "'");
-    }
-    result.telemetry_rows = static_cast<long>(rows.size());
-    result.files.push_back("telemetry.csv");
-  }
+  telemetry.close(); // recorder hook (3/6): drains and flushes; throws naming the file
+  result.telemetry_rows = telemetry.written();
+  result.files.push_back("telemetry.csv");
 
   ReportData d;
   d.scenario_file = cfg.source.string();
@@ -1287,34 +1321,13 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.elasto_frames_scored = score.n;
   d.elasto_ms_per_frame = score.frames > 0 ? score.ms_sum / score.frames : kNaN;
   d.rf_frames = rf_frames;
-  {
-    // Phase windows from the mode log of the telemetry rows.
-    Mode cur = Mode::idle;
-    double start = 0.0;
-    bool osc = false;
-    for (const auto& r : rows) {
-      const Mode m = r.control.mode;
-      const bool o =
-          r.control.t_s - cfg.timeline.palpation_start_s >= cfg.controller.palpation.oscillation_delay_s;
-      if (m != cur || (m == Mode::palpation && o != osc)) {
-        if (cur != Mode::idle && cur != Mode::safe_stop) {
-          d.phases.push_back({phase_of(cur, osc), start, r.control.t_s});
-        }
-        cur = m;
-        osc = o;
-        start = r.control.t_s;
-      }
-    }
-    if (cur != Mode::idle && cur != Mode::safe_stop && !rows.empty()) {
-      d.phases.push_back({phase_of(cur, osc), start, rows.back().control.t_s});
-    }
-  }
+  d.phases = phase_log.windows(); // recorder hook (4/6)
+  d.telemetry_rows_written = telemetry.written();
+  d.telemetry_rows_dropped = telemetry.dropped();
+  d.telemetry_recorder_waits = telemetry.waits();
+  d.missed_periods_by_cause = supervisor.last().overruns_by_cause;
   for (std::size_t i = 0; i < modes.log_size(); ++i) {
-    const ModeRecord& rec = modes.record(i);
-    d.mode_log.push_back(fmt::format(
-        "t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
-        to_string(rec.event),
-        rec.refusal == Refusal::none ? "" : fmt::format(", refused: {}", to_string(rec.refusal))));
+    d.mode_log.push_back(describe(modes.record(i))); // mode machine hook: repeats merged with a count
   }
   for (std::size_t i = 0; i < n_faults; ++i) {
     d.faults.push_back(
@@ -1344,6 +1357,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.notes.push_back(
       fmt::format("control periods missed: {}; robot command watchdog holding the arm: {} ticks",
                   supervisor.last().total_overruns, watchdog_ticks));
+  d.notes.push_back(realtime ? rt.describe()
+                             : std::string("real time: lock-step run, not requested")); // hook 6/6
+  if (rf_recorder) {                                                                    // recorder hook (5/6)
+    rf_recorder->close();
+    d.notes.push_back(fmt::format("RF recording {}: {} frames written, {} dropped (no free buffer)",
+                                  opt.record_rf.string(), rf_recorder->written(), rf_recorder->dropped()));
+    result.files.push_back(opt.record_rf.string());
+  }
   if (ui) {
     std::uint64_t n_handler = 0;
     double max_gap = 0.0;

@@ -28,9 +28,10 @@
 /// ticks that start late as overruns for the supervisor).
 ///
 /// Allocation: the control and haptic steps of a tick allocate nothing
-/// (rows go to storage reserved for the whole run, events to fixed arrays,
-/// all formatted after the loop). The simulated world is not product code:
-/// its FEM re-solve, when the probe has moved, allocates a new solution.
+/// (rows go to the streaming recorder's fixed ring, runtime::TelemetryRecorder,
+/// written as they come on its thread; events to fixed arrays, formatted after
+/// the loop). A --ui session runs until stopped unless --duration cuts it. The simulated world is not product
+/// code: its FEM re-solve, when the probe has moved, allocates a new solution.
 ///
 /// Start-up: gravity/bias calibration (probe in the air, static poses), not
 /// logged; the timeline (t = 0 in telemetry) starts after it.
@@ -54,9 +55,8 @@ namespace palpa::runtime {
 /// handler in place of the simulated hand and haptic device).
 struct ConsoleOptions {
   std::string bind = "127.0.0.1";
-  unsigned short port = 8080;        ///< 0: any free port
-  std::filesystem::path web_root;    ///< the built front-end (web/dist)
-  double default_duration_s = 600.0; ///< without --duration, the session ends after this
+  unsigned short port = 8080;     ///< 0: any free port
+  std::filesystem::path web_root; ///< the built front-end (web/dist)
 };
 
 struct SessionOptions {
@@ -70,6 +70,7 @@ struct SessionOptions {
   std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set
   std::optional<ConsoleOptions> console;   ///< serve the web console (implies realtime)
   std::function<void(const std::string& url)> on_console_ready; ///< called once it listens
+  std::filesystem::path record_rf; ///< non-empty: RF frames with pose, force, time to this PLUS .igs.mha
 };
 
 struct SessionResult {

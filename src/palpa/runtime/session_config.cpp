@@ -89,12 +89,13 @@ void read_control(const YamlSection& top, SessionConfig& c) {
   o.real("max_N_per_m", c.stiffness_estimator.max_N_per_m, 1.0, 1e6);
   c.stiffness_estimator.initial_N_per_m = p.contact_stiffness_N_per_m;
 
-  const YamlSection v =
-      top.section("supervisor", {"force_ceiling_N", "release_force_N", "retract_speed_m_per_s",
-                                 "max_linear_speed_m_per_s", "max_angular_speed_rad_per_s",
-                                 "max_linear_acceleration_m_per_s2", "max_angular_acceleration_rad_per_s2",
-                                 "max_tilt_rad", "max_indentation_m", "force_timeout_s", "robot_timeout_s",
-                                 "haptic_timeout_s", "rf_timeout_s", "max_consecutive_overruns"});
+  const YamlSection v = top.section(
+      "supervisor",
+      {"force_ceiling_N", "release_force_N", "retract_speed_m_per_s", "max_linear_speed_m_per_s",
+       "max_angular_speed_rad_per_s", "max_linear_acceleration_m_per_s2",
+       "max_angular_acceleration_rad_per_s2", "max_tilt_rad", "max_indentation_m", "force_timeout_s",
+       "robot_timeout_s", "haptic_timeout_s", "rf_timeout_s", "max_consecutive_overruns",
+       "still_linear_speed_m_per_s", "still_angular_speed_rad_per_s", "idle_overruns_stop"});
   auto& sp = c.supervisor;
   v.real("force_ceiling_N", sp.force_ceiling_N, 0.0, 100.0, true);
   v.real("release_force_N", sp.release_force_N, 0.0, 100.0);
@@ -110,6 +111,15 @@ void read_control(const YamlSection& top, SessionConfig& c) {
   v.real("haptic_timeout_s", sp.haptic_timeout_s, 0.0, 10.0, true);
   v.real("rf_timeout_s", sp.rf_timeout_s, 0.0, 10.0, true);
   v.integer("max_consecutive_overruns", sp.max_consecutive_overruns, 1, 100000);
+  v.real("still_linear_speed_m_per_s", sp.still_linear_speed_m_per_s, 0.0, 0.01, true);
+  v.real("still_angular_speed_rad_per_s", sp.still_angular_speed_rad_per_s, 0.0, 0.1, true);
+  v.boolean("idle_overruns_stop", sp.idle_overruns_stop);
+
+  // Real-time scheduling of the control thread (paced runs only).
+  const YamlSection rt = top.section("realtime", {"enabled", "priority", "lock_memory"});
+  rt.boolean("enabled", c.realtime.enabled);
+  rt.integer("priority", c.realtime.priority, 1, 99);
+  rt.boolean("lock_memory", c.realtime.lock_memory);
 }
 
 void read_haptic(const YamlSection& top, SessionConfig& c) {
@@ -283,7 +293,7 @@ void fail_cfg(const SessionConfig& c, const std::string& key, double v, const st
 const std::vector<std::string>& session_sections() {
   static const std::vector<std::string> k = {"session",  "robot",      "sensor", "calibration",
                                              "control",  "supervisor", "haptic", "elasto",
-                                             "operator", "snapshots",  "faults"};
+                                             "operator", "snapshots",  "faults", "realtime"};
   return k;
 }
 
@@ -356,6 +366,7 @@ void SessionConfig::validate() const {
   try {
     controller.validate();
     supervisor.validate();
+    realtime.validate();
     hand.validate();
     renderer.validate();
     stiffness.validate();

@@ -25,7 +25,10 @@
 ///                max_linear_speed_m_per_s, max_angular_speed_rad_per_s,
 ///                max_linear_acceleration_m_per_s2, max_angular_acceleration_rad_per_s2,
 ///                max_tilt_rad, max_indentation_m, force_timeout_s, robot_timeout_s,
-///                haptic_timeout_s, rf_timeout_s, max_consecutive_overruns
+///                haptic_timeout_s, rf_timeout_s, max_consecutive_overruns,
+///                still_linear_speed_m_per_s, still_angular_speed_rad_per_s,
+///                idle_overruns_stop
+///   realtime:    enabled, priority, lock_memory
 ///   haptic:      hand_mass_kg, hand_stiffness_N_per_m,
 ///                hand_damping_N_s_per_m, max_force_N, k_reference_N_per_m,
 ///                k_min_N_per_m, k_max_N_per_m, roi_width_m, roi_height_m,
@@ -53,6 +56,7 @@
 #include "palpa/haptics/renderer.hpp"
 #include "palpa/runtime/faults.hpp"
 #include "palpa/runtime/handler_script.hpp"
+#include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/supervisor.hpp"
 #include "palpa/sim/scenario.hpp"
 #include "palpa/sim/simulated_force_sensor.hpp"
@@ -133,6 +137,7 @@ struct SessionConfig {
   bool online_stiffness = false;
   control::StiffnessEstimatorParams stiffness_estimator{};
   SupervisorParams supervisor{};
+  RealtimeParams realtime{}; ///< control thread scheduling in paced runs (realtime.hpp)
   sim::SimulatedHapticParams hand{};
   haptics::RendererParams renderer{};
   haptics::StiffnessParams stiffness{};
