@@ -68,9 +68,9 @@ int main(int argc, char** argv) {
       const double t = static_cast<double>(i) / rate_hz;
       row.control.t_s = t;
       row.control.mode = palpa::runtime::Mode::palpation;
-      row.control.f_des_N = 5.0 + 0.5 * (i % 100) * 0.01;
-      row.control.f_meas_N = row.control.f_des_N + 1e-3 * (i % 7);
-      row.control.probe_pose = {0.1, -0.2, 0.05 + 1e-6 * (i % 1000), 1, 0, 0, 0};
+      row.control.f_des_N = 5.0 + 0.5 * static_cast<double>(i % 100) * 0.01;
+      row.control.f_meas_N = row.control.f_des_N + 1e-3 * static_cast<double>(i % 7);
+      row.control.probe_pose = {0.1, -0.2, 0.05 + 1e-6 * static_cast<double>(i % 1000), 1, 0, 0, 0};
       row.haptic_on = (i / 1000) % 2 == 0;
       row.frame_id = static_cast<std::uint64_t>(i / 25);
       row.overruns = i / 100000;
