@@ -13,3 +13,7 @@ if(TARGET palpa_elasto_synthetic)
 endif()
 palpa_add_bench(bench_sim SOURCES bench_sim.cpp DEPS palpa::sim)
 palpa_add_bench(bench_mechanics SOURCES bench_mechanics.cpp DEPS palpa::mechanics)
+# Not a Google Benchmark: RSS of a long run through the streaming recorder.
+add_executable(recorder_soak recorder_soak.cpp)
+target_link_libraries(recorder_soak PRIVATE palpa::runtime fmt::fmt)
+palpa_warnings(recorder_soak)

@@ -6,6 +6,7 @@
 #include <ctime>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -79,6 +80,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     std::string bind = "127.0.0.1";
     unsigned short port = 8080;
     std::string web_root;
+    std::string record_rf;
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -101,6 +103,9 @@ void add_sim(CLI::App& app, CommandList& commands) {
   sub->add_option("--bind", opt->bind, "Console address (default 127.0.0.1, loopback only)");
   sub->add_option("--port", opt->port, "Console port (default 8080; 0 = any free port)");
   sub->add_option("--web-root", opt->web_root, "The built console (default web/dist)");
+  sub->add_option("--record-rf", opt->record_rf,
+                  "Record the RF frames with probe pose, contact force and time stamps to a PLUS sequence "
+                  "file (.igs.mha; 3D Slicer Sequences, PLUS; `palpa replay` re-runs the imaging on it)");
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -122,6 +127,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     so.stop = &g_stop;
     so.progress = &std::cout;
     std::unique_ptr<ConsoleObserver> console;
+    so.record_rf = opt->record_rf;
     if (opt->ui) {
       ConsoleOptions c;
       c.bind = opt->bind;
@@ -136,16 +142,21 @@ void add_sim(CLI::App& app, CommandList& commands) {
         std::cout << "sim: console at " << url << " (Ctrl-C ends the session)\n" << std::flush;
       };
       c.progress = &std::cout;
-      cfg.duration_s = c.default_duration_s; // cut by --duration
+      // A console session runs until Ctrl-C (the recorder streams its rows, so
+      // memory stays flat), or until --duration cuts it.
+      cfg.duration_s = std::numeric_limits<double>::infinity();
       so.realtime = true;
       console = std::make_unique<ConsoleObserver>(std::move(c));
       so.observer = console.get();
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    const double planned = cfg.duration_s;
-    std::cout << fmt::format("sim: {} -> {} ({} s simulated{})\n", scenario.string(), so.out_dir.string(),
-                             so.duration_s ? std::min(*so.duration_s, planned) : planned,
+    const std::string planned =
+        so.duration_s ? fmt::format("{} s simulated",
+                                    opt->ui ? *so.duration_s : std::min(*so.duration_s, cfg.duration_s))
+        : opt->ui ? std::string("until stopped")
+                      : fmt::format("{} s simulated", cfg.duration_s);
+    std::cout << fmt::format("sim: {} -> {} ({}{})\n", scenario.string(), so.out_dir.string(), planned,
                              opt->ui       ? ", paced in real time, driven from the console"
                              : so.realtime ? ", paced in real time"
                                            : ", lock-step");

@@ -11,6 +11,7 @@ void register_commands(CLI::App& app, CommandList& commands) {
   add_elasto(app, commands);
   add_modulus(app, commands);
   add_sim(app, commands);
+  add_replay(app, commands);
   add_simulate_rf(app, commands);
 }
 

@@ -21,7 +21,6 @@ struct ConsoleOptions {
   std::string bind = "127.0.0.1";
   unsigned short port = 8080;                           ///< 0: any free port
   std::filesystem::path web_root;                       ///< the built front-end (web/dist)
-  double default_duration_s = 600.0;                    ///< without --duration, the session ends after this
   std::function<void(const std::string& url)> on_ready; ///< called once it listens
   std::ostream* progress = nullptr;                     ///< the console's statistics at the end, if set
 };

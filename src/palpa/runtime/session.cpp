@@ -1,10 +1,12 @@
 #include "palpa/runtime/session.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <thread>
 #include <utility>
@@ -17,7 +19,11 @@
 #include "palpa/elasto/scan_convert.hpp"
 #include "palpa/runtime/control_loop.hpp"
 #include "palpa/runtime/imaging.hpp"
+#include "palpa/runtime/phase_log.hpp"
+#include "palpa/runtime/realtime.hpp"
+#include "palpa/runtime/recorder.hpp"
 #include "palpa/runtime/report.hpp"
+#include "palpa/runtime/rf_recorder.hpp"
 #include "palpa/runtime/session_metrics.hpp"
 #include "palpa/runtime/sim_world.hpp"
 #include "palpa/runtime/telemetry.hpp"
@@ -224,22 +230,71 @@ void FaultReactions::notes(std::vector<std::string>& out) const {
   }
 }
 
+/// `--record-rf`: every frame the imaging pipeline takes, with the probe pose
+/// at its acquisition and the contact force measured when it was handed over,
+/// to a PLUS sequence file written on the recorder's own thread (a frame that
+/// finds no free buffer is counted, never waited for).
+class RfRecordingObserver final : public ImagingObserver {
+public:
+  RfRecordingObserver(const std::filesystem::path& file, const io::RfFrame& frame_template,
+                      const geometry::Matrix4& br_M_ph)
+      : recorder_(file, frame_template.geometry, frame_template.lines, frame_template.samples),
+        br_M_ph_(br_M_ph), file_(file) {}
+  /// Control thread, when frame `push_index` is handed to the pipeline.
+  void taken(std::uint64_t push_index, const FrameTruth& f, double force_N) noexcept {
+    Taken& t = ring_[push_index % ring_.size()];
+    t.br_M_cp = br_M_ph_ * f.ph_M_cp.matrix();
+    t.force_N = force_N;
+  }
+  void on_frame(const ImagingFrame& f) override {
+    const Taken& t = ring_[f.push_index % ring_.size()];
+    io::SequenceFrameInfo fi;
+    fi.frame_number = f.rf.frame_id;
+    fi.timestamp_s = f.rf.timestamp_s;
+    fi.contact_force_N = t.force_N;
+    std::array<double, 16> m{};
+    for (std::size_t e = 0; e < m.size(); ++e) {
+      m[e] = t.br_M_cp(static_cast<Eigen::Index>(e / 4), static_cast<Eigen::Index>(e % 4));
+    }
+    fi.probe_to_reference = io::plus_transform_from_m(m);
+    (void)recorder_.offer(f.rf, fi); // counted when no buffer is free
+  }
+  void close(std::vector<std::string>& notes) {
+    recorder_.close();
+    notes.push_back(fmt::format("RF recording {}: {} frames written, {} dropped (no free buffer)",
+                                file_.string(), recorder_.written(), recorder_.dropped()));
+  }
+
+private:
+  struct Taken {
+    geometry::Matrix4 br_M_cp = geometry::Matrix4::Identity();
+    double force_N = kNaN;
+  };
+  RfRecorder recorder_;
+  geometry::Matrix4 br_M_ph_;
+  std::filesystem::path file_;
+  std::array<Taken, 8> ring_{}; // the pipeline holds at most one frame in flight
+};
+
 /// The timeline: the world, the imaging pipeline at each frame boundary,
 /// the product loop, metrics and telemetry, tick by tick.
 class Timeline {
 public:
   Timeline(const SessionConfig& cfg, const SessionOptions& opt, SimWorld& world, ImagingPipeline& imaging,
-           ControlLoop& loop, TruthScorer& scorer, SnapshotWriter& snaps)
+           ControlLoop& loop, TruthScorer& scorer, SnapshotWriter& snaps, RfRecordingObserver* rf_rec)
       : cfg_(cfg), opt_(opt), world_(world), imaging_(imaging), loop_(loop), scorer_(scorer), snaps_(snaps),
+        rf_rec_(rf_rec),
         obs_(opt.observer), realtime_(opt.realtime), scripted_(cfg.timeline), reactions_(world.faults()),
         dt_(1.0 / cfg.controller.palpation.rate_hz), clock0_(world.clock0()),
-        ticks_(std::lround(cfg.duration_s * cfg.controller.palpation.rate_hz)),
+        // A console session without --duration runs until stopped.
+        ticks_(std::isfinite(cfg.duration_s) ? std::lround(cfg.duration_s * cfg.controller.palpation.rate_hz)
+                                             : std::numeric_limits<long>::max()),
         log_every_(opt.log_every_tick
                        ? 1
                        : std::max(1L, std::lround(cfg.log_period_s * cfg.controller.palpation.rate_hz))),
-        snap_times_(cfg.snapshot_times_s), metrics_(metrics_params(cfg)) {
+        snap_times_(cfg.snapshot_times_s), metrics_(metrics_params(cfg)),
+        telemetry_(opt.out_dir / "telemetry.csv") {
     std::sort(snap_times_.begin(), snap_times_.end());
-    rows_.reserve(static_cast<std::size_t>(ticks_ / log_every_ + 2));
   }
   void run();
 
@@ -248,7 +303,10 @@ public:
   [[nodiscard]] bool interrupted() const noexcept { return interrupted_; }
   [[nodiscard]] double wall_s() const noexcept { return wall_s_; }
   [[nodiscard]] WallClock::time_point wall0() const noexcept { return wall0_; }
-  [[nodiscard]] const std::vector<SessionTelemetry>& rows() const noexcept { return rows_; }
+  [[nodiscard]] TelemetryRecorder& telemetry() noexcept { return telemetry_; }
+  [[nodiscard]] const TelemetryRecorder& telemetry() const noexcept { return telemetry_; }
+  [[nodiscard]] const PhaseLog& phases() const noexcept { return phase_log_; }
+  [[nodiscard]] const RealtimeResult& realtime_result() const noexcept { return rt_; }
   [[nodiscard]] const SessionMetrics& metrics() const noexcept { return metrics_; }
   [[nodiscard]] const FaultReactions& reactions() const noexcept { return reactions_; }
   long watchdog_ticks = 0;                 ///< ticks the robot's command watchdog held the arm
@@ -268,6 +326,8 @@ private:
   void record(double t, FaultMask injected, double f_true, const TickOutput& lo, int path_index,
               int repetition);
   void progress(double t, Mode mode, double f_meas);
+  void log_row() noexcept;
+  [[nodiscard]] bool recording() const noexcept { return obs_ == nullptr || obs_->recording(); }
 
   const SessionConfig& cfg_;
   const SessionOptions& opt_;
@@ -276,6 +336,7 @@ private:
   ControlLoop& loop_;
   TruthScorer& scorer_;
   SnapshotWriter& snaps_;
+  RfRecordingObserver* rf_rec_;
   SessionObserver* obs_;
   bool realtime_;
   ScriptedOperatorPort scripted_;
@@ -285,7 +346,9 @@ private:
   std::vector<double> snap_times_;
   std::size_t next_snapshot_ = 0;
   SessionMetrics metrics_;
-  std::vector<SessionTelemetry> rows_;
+  TelemetryRecorder telemetry_;
+  PhaseLog phase_log_;
+  RealtimeResult rt_;
   SessionTelemetry row_;
   const haptics::Elastogram* elastogram_ = nullptr;
   double next_frame_clock_ = 0.0;
@@ -298,6 +361,14 @@ private:
 };
 
 void Timeline::run() {
+  // Real-time scheduling for this (the control) thread in paced runs, after
+  // every worker thread exists (threads created later would inherit it).
+  if (realtime_) {
+    rt_ = make_current_thread_realtime(cfg_.realtime);
+    if (opt_.progress != nullptr) {
+      *opt_.progress << "sim: " << rt_.describe() << '\n';
+    }
+  }
   wall0_ = WallClock::now();
   next_frame_clock_ =
       std::ceil(clock0_ / world_.scanner().frame_period_s()) * world_.scanner().frame_period_s();
@@ -361,6 +432,9 @@ void Timeline::run() {
   if (imaging_.pending()) {
     imaging_.wait();
   }
+  if (rt_.fifo || rt_.memory_locked) {
+    make_current_thread_normal(rt_.memory_locked); // the report is not real time
+  }
   // The real-time factor is that of the timeline (the calibration before it
   // has no imaging and would flatter it).
   wall_s_ = std::chrono::duration<double>(WallClock::now() - wall0_).count();
@@ -404,6 +478,9 @@ void Timeline::frame_boundary(double t, double clock) {
              world_.scanner().latest(clock, last_frame_id_, imaging_.input()) == hw::Status::ok) {
     last_frame_id_ = imaging_.input().frame_id;
     scorer_.taken(imaging_.pushes(), world_.last_frame());
+    if (rf_rec_ != nullptr) {
+      rf_rec_->taken(imaging_.pushes(), world_.last_frame(), row_.control.f_meas_N);
+    }
     if (next_snapshot_ < snap_times_.size() && t >= snap_times_[next_snapshot_]) {
       const haptics::HapticRenderer& r = loop_.renderer();
       const auto& spacing = imaging_.strain_template().spacing;
@@ -433,8 +510,8 @@ bool Timeline::stalled(double t, FaultMask injected, double f_true) {
     row_.control.t_s = t;
     row_.f_true = f_true;
     row_.injected = injected;
-    if (tick_ % log_every_ == 0) {
-      rows_.push_back(row_);
+    if (tick_ % log_every_ == 0 && recording()) {
+      log_row();
     }
     return true;
   }
@@ -482,9 +559,20 @@ void Timeline::record(double t, FaultMask injected, double f_true, const TickOut
   row_.injected = injected;
   row_.overruns = so.total_overruns;
   row_.indentation_m = so.indentation_m;
-  if (tick_ % log_every_ == 0 && (obs_ == nullptr || obs_->recording())) {
-    rows_.push_back(row_);
+  if (tick_ % log_every_ == 0 && recording()) {
+    log_row();
   }
+}
+
+/// The row to the streaming recorder (telemetry.csv, written on its thread:
+/// fixed memory for any duration) and its phase to the report's phase log.
+/// Paced: never waits, a row that does not fit is counted (dropped()); in
+/// lock-step (no clock to miss) it waits for room, the telemetry stays complete.
+void Timeline::log_row() noexcept {
+  (void)(realtime_ ? telemetry_.push(row_) : telemetry_.push_or_wait(row_));
+  const bool osc = row_.control.t_s - cfg_.timeline.palpation_start_s >=
+                   loop_.controller_params().palpation.oscillation_delay_s;
+  phase_log_.add(row_.control.t_s, row_.control.mode, phase_of(row_.control.mode, osc));
 }
 
 void Timeline::progress(double t, Mode mode, double f_meas) {
@@ -496,30 +584,6 @@ void Timeline::progress(double t, Mode mode, double f_meas) {
   *opt_.progress << fmt::format("  t = {:6.1f} s  mode {:<15}  f = {:5.2f} N  ({:.2f}x real time)\n", t,
                                 to_string(mode), f_meas, wall > 0 ? t / wall : 0.0)
                  << std::flush;
-}
-
-/// Phase windows from the mode log of the telemetry rows.
-void phase_windows(const SessionConfig& cfg, const ControlLoop& loop,
-                   const std::vector<SessionTelemetry>& rows, ReportData& d) {
-  const double delay = loop.controller_params().palpation.oscillation_delay_s;
-  Mode cur = Mode::idle;
-  double start = 0.0;
-  bool osc = false;
-  for (const auto& r : rows) {
-    const Mode m = r.control.mode;
-    const bool o = r.control.t_s - cfg.timeline.palpation_start_s >= delay;
-    if (m != cur || (m == Mode::palpation && o != osc)) {
-      if (cur != Mode::idle && cur != Mode::safe_stop) {
-        d.phases.push_back({phase_of(cur, osc), start, r.control.t_s});
-      }
-      cur = m;
-      osc = o;
-      start = r.control.t_s;
-    }
-  }
-  if (cur != Mode::idle && cur != Mode::safe_stop && !rows.empty()) {
-    d.phases.push_back({phase_of(cur, osc), start, rows.back().control.t_s});
-  }
 }
 
 /// Everything of the run but the per-tick metrics, for summary.json and report.md.
@@ -565,14 +629,14 @@ ReportData report_data(const RunFacts& f) {
   d.elasto_frames_scored = sc.n;
   d.elasto_ms_per_frame = f.imaging.mean_ms_per_frame();
   d.rf_frames = f.world.rf_frames();
-  phase_windows(cfg, f.loop, f.timeline.rows(), d);
+  d.phases = f.timeline.phases().windows();
+  d.telemetry_rows_written = f.timeline.telemetry().written();
+  d.telemetry_rows_dropped = f.timeline.telemetry().dropped();
+  d.telemetry_recorder_waits = f.timeline.telemetry().waits();
+  d.missed_periods_by_cause = f.loop.supervisor().last().overruns_by_cause;
   const ModeMachine& modes = f.loop.modes();
   for (std::size_t i = 0; i < modes.log_size(); ++i) {
-    const ModeRecord& rec = modes.record(i);
-    d.mode_log.push_back(fmt::format(
-        "t = {:.3f} s: {} -> {} ({}){}", rec.t_s, to_string(rec.from), to_string(rec.to),
-        to_string(rec.event),
-        rec.refusal == Refusal::none ? "" : fmt::format(", refused: {}", to_string(rec.refusal))));
+    d.mode_log.push_back(describe(modes.record(i))); // repeated refusals merged, with a count
   }
   for (std::size_t i = 0; i < f.loop.fault_count(); ++i) {
     const FaultEvent& e = f.loop.fault_event(i);
@@ -609,6 +673,8 @@ void add_notes(const RunFacts& f, bool realtime, ReportData& d) {
   d.notes.push_back(
       fmt::format("control periods missed: {}; robot command watchdog holding the arm: {} ticks",
                   f.loop.supervisor().last().total_overruns, tl.watchdog_ticks));
+  d.notes.push_back(realtime ? tl.realtime_result().describe()
+                             : std::string("real time: lock-step run, not requested"));
   if (realtime) {
     d.notes.push_back(fmt::format("real time: frame boundaries with RF synthesis still busy (frame dropped): "
                                   "{}; with elastography still busy: {}",
@@ -620,25 +686,10 @@ void add_notes(const RunFacts& f, bool realtime, ReportData& d) {
   }
 }
 
-void write_telemetry(const std::filesystem::path& file, const std::vector<SessionTelemetry>& rows) {
-  std::ofstream csv(file);
-  write_session_header(csv);
-  csv << '\n';
-  for (const auto& r : rows) {
-    write_session_row(csv, r);
-    csv << '\n';
-  }
-  csv.close();
-  if (!csv) {
-    throw std::runtime_error("cannot write '" + file.string() + "'");
-  }
-}
-
 /// telemetry.csv, haptic_positions.csv, figures, summary.json, report.md.
 void write_run_folder(const std::filesystem::path& out, const SessionOptions& opt, const Timeline& tl,
                       ReportData& d, SessionResult& result) {
-  write_telemetry(out / "telemetry.csv", tl.rows());
-  result.telemetry_rows = static_cast<long>(tl.rows().size());
+  result.telemetry_rows = tl.telemetry().written(); // closed (drained, flushed) before the report
   result.files.push_back("telemetry.csv");
   write_haptic_positions_csv(out / "haptic_positions.csv", tl.metrics().haptic());
   result.files.push_back("haptic_positions.csv");
@@ -671,6 +722,11 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   SnapshotWriter snaps(opt.out_dir, frame_tpl, strain_tpl);
   imaging.add_observer(scorer);
   imaging.add_observer(snaps);
+  std::unique_ptr<RfRecordingObserver> rf_rec;
+  if (!opt.record_rf.empty()) {
+    rf_rec = std::make_unique<RfRecordingObserver>(opt.record_rf, frame_tpl, world.br_M_ph());
+    imaging.add_observer(*rf_rec);
+  }
   SessionObserver* obs = opt.observer;
   if (obs != nullptr) {
     obs->on_configured({cfg, world.kinematics(), frame_tpl, strain_tpl, world.clock0()});
@@ -684,8 +740,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   ControlLoop loop(product_config(cfg, world, calib),
                    LoopDevices{world.robot(), world.force(), handler != nullptr ? *handler : world.haptic()},
                    imaging_geometry(cfg, frame_tpl, strain_tpl));
-  Timeline timeline(cfg, opt, world, imaging, loop, scorer, snaps);
+  Timeline timeline(cfg, opt, world, imaging, loop, scorer, snaps, rf_rec.get());
   timeline.run();
+  timeline.telemetry().close(); // drains and flushes; throws naming the file
 
   const double simulated_s = static_cast<double>(timeline.tick()) * (1.0 / cfg.controller.palpation.rate_hz);
   const RunFacts facts{cfg,
@@ -703,6 +760,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.realtime_paced = opt.realtime;
   d.snapshots = snaps.snapshots;
   add_notes(facts, opt.realtime, d);
+  if (rf_rec) {
+    rf_rec->close(d.notes);
+  }
   if (obs != nullptr) {
     obs->on_end(d.notes);
   }
@@ -713,6 +773,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   result.ticks = timeline.tick() + world.calibration_ticks();
   result.rf_frames = world.rf_frames();
   result.interrupted = timeline.interrupted();
+  if (rf_rec) {
+    result.files.push_back(opt.record_rf.string());
+  }
   write_run_folder(opt.out_dir, opt, timeline, d, result);
   return result;
 }

@@ -27,9 +27,12 @@
 /// ticks that start late as overruns for the supervisor).
 ///
 /// Allocation: the control and haptic steps of a tick allocate nothing
-/// (ControlLoop.PalpatesOnFakeBackendsAndStepDoesNotAllocate; rows go to storage reserved for the
-/// whole run, events to fixed arrays, all formatted after the loop). The simulated world is not product code:
-/// its FEM re-solve, when the probe has moved, allocates a new solution.
+/// (ControlLoop.PalpatesOnFakeBackendsAndStepDoesNotAllocate; rows go to the
+/// streaming recorder's fixed ring, runtime::TelemetryRecorder, written as they
+/// come on its thread; events to fixed arrays, formatted after the loop). A
+/// --ui session runs until stopped unless --duration cuts it. The simulated
+/// world is not product code: its FEM re-solve, when the probe has moved,
+/// allocates a new solution.
 ///
 /// Start-up: gravity/bias calibration (probe in the air, static poses), not
 /// logged; the timeline (t = 0 in telemetry) starts after it.
@@ -122,6 +125,7 @@ struct SessionOptions {
   const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
   std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set
   SessionObserver* observer = nullptr;     ///< e.g. the web console (not owned)
+  std::filesystem::path record_rf;         ///< non-empty: RF frames with pose, force, time to this PLUS .igs.mha
 };
 
 struct SessionResult {

@@ -102,7 +102,8 @@ void read_control(const YamlSection& top, SessionConfig& c) {
                    "max_angular_speed_rad_per_s", "max_linear_acceleration_m_per_s2",
                    "max_angular_acceleration_rad_per_s2", "max_tilt_rad", "max_indentation_m",
                    "force_timeout_s", "robot_timeout_s", "haptic_timeout_s", "rf_timeout_s",
-                   "max_consecutive_overruns", "workspace_min_br", "workspace_max_br"});
+                   "max_consecutive_overruns", "workspace_min_br", "workspace_max_br",
+                   "still_linear_speed_m_per_s", "still_angular_speed_rad_per_s", "idle_overruns_stop"});
   auto& sp = c.supervisor;
   v.real("force_ceiling_N", sp.force_ceiling_N, 0.0, 100.0, true);
   v.real("release_force_N", sp.release_force_N, 0.0, 100.0);
@@ -127,6 +128,15 @@ void read_control(const YamlSection& top, SessionConfig& c) {
   }
   v.vec3("workspace_min_br", sp.workspace_min_br, -3.0, 3.0);
   v.vec3("workspace_max_br", sp.workspace_max_br, -3.0, 3.0);
+  v.real("still_linear_speed_m_per_s", sp.still_linear_speed_m_per_s, 0.0, 0.01, true);
+  v.real("still_angular_speed_rad_per_s", sp.still_angular_speed_rad_per_s, 0.0, 0.1, true);
+  v.boolean("idle_overruns_stop", sp.idle_overruns_stop);
+
+  // Real-time scheduling of the control thread (paced runs only).
+  const YamlSection rt = top.section("realtime", {"enabled", "priority", "lock_memory"});
+  rt.boolean("enabled", c.realtime.enabled);
+  rt.integer("priority", c.realtime.priority, 1, 99);
+  rt.boolean("lock_memory", c.realtime.lock_memory);
 }
 
 void read_haptic(const YamlSection& top, SessionConfig& c) {
@@ -369,7 +379,7 @@ void fail_cfg(const SessionConfig& c, const std::string& key, double v, const st
 const std::vector<std::string>& session_sections() {
   static const std::vector<std::string> k = {"session",  "robot",      "sensor", "calibration",
                                              "control",  "supervisor", "haptic", "elasto",
-                                             "operator", "snapshots",  "faults"};
+                                             "operator", "snapshots",  "faults", "realtime"};
   return k;
 }
 
@@ -442,6 +452,7 @@ void SessionConfig::validate() const {
   try {
     controller.validate();
     supervisor.validate();
+    realtime.validate();
     hand.validate();
     renderer.validate();
     stiffness.validate();

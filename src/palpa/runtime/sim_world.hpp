@@ -118,6 +118,8 @@ public:
   void rf_start(double frame_clock_s);
   /// The truth of the frame the scanner holds now (the last one collected).
   [[nodiscard]] const FrameTruth& last_frame() const noexcept { return rf_job_; }
+  /// The phantom's frame in the robot base (the world's set-up).
+  [[nodiscard]] const geometry::Matrix4& br_M_ph() const noexcept { return br_M_ph_; }
   [[nodiscard]] int rf_frames() const noexcept { return rf_frames_; }
   [[nodiscard]] double rf_ms_per_frame() const noexcept {
     return rf_frames_ > 0 ? rf_ms_sum_ / rf_frames_ : 0.0;
