@@ -12,6 +12,15 @@
 // made through the server where it can be: a second WebSocket (npm `ws`)
 // watches telemetry as a viewer. Exits non-zero with the failing step on any
 // failure; the server and the browser are ended in every case.
+//
+// The flow, at the defaults a user gets (ctest web.e2e passes no --set): the
+// page open for --watch seconds (default 60) with no SafeStop and no
+// degraded state, then Take control → Start palpation → Teleoperation with
+// the virtual handler's dead-man held for 10 s (moving, then still) →
+// Haptic feedback with an ROI drag → Stop, each mode held as asked (every
+// telemetry message in between is checked), then a refused request shown on
+// the page, Reset, Escape. It prints the handler stream's inter-arrival
+// p50/p99/max as the server measured it.
 import { spawn } from 'node:child_process';
 import { mkdtempSync, mkdirSync, rmSync, existsSync, readdirSync, readFileSync } from 'node:fs';
 import { createServer } from 'node:net';
@@ -41,6 +50,7 @@ if (!useMock && !palpa) {
 }
 const chromiumPath = opt('chromium') ?? '/usr/bin/chromium';
 const stepTimeout = Number(opt('timeout') ?? 30) * 1000;
+const watchS = Number(opt('watch') ?? 60);
 const shots = resolve(opt('shots') ?? mkdtempSync(join(tmpdir(), 'palpa-e2e-shots-')));
 mkdirSync(shots, { recursive: true });
 
@@ -142,6 +152,22 @@ async function main() {
   step('viewer WebSocket connects');
   const wsUrl = base.replace(/^http/, 'ws') + '/ws';
   let hello = null, tel = null, telCount = 0;
+  // Every telemetry message goes past the active checks (held modes, no SafeStop, no haptic_lost).
+  const checks = new Set();
+  let violation = null;
+  const watch = (name, pred) => {
+    const c = (t) => {
+      if (violation) return;
+      const why = pred(t);
+      if (why) violation = new StepFailure(`${name}: ${why} (at session t = ${t.t.toFixed(2)} s; handler gaps at the server p50/p99/max ` +
+        `${t.handler.gap_ms.p50.toFixed(0)}/${t.handler.gap_ms.p99.toFixed(0)}/${t.handler.gap_ms.max.toFixed(0)} ms over ${t.handler.gaps}; overruns ${t.overruns})`);
+    };
+    checks.add(c);
+    return () => checks.delete(c);
+  };
+  const throwIfViolated = () => {
+    if (violation) throw violation;
+  };
   viewer = new WebSocket(wsUrl);
   viewer.binaryType = 'arraybuffer';
   viewer.on('message', (data, isBinary) => {
@@ -151,11 +177,16 @@ async function main() {
     if (m.type === 'telemetry') {
       tel = m;
       telCount++;
+      for (const c of checks) c(m);
     }
   });
   viewer.on('error', () => {});
   await waitFor(() => hello && tel, 'hello and telemetry on the viewer socket');
-  ok(`viewer ${hello.client_id} sees telemetry (mode ${tel.mode})`);
+  ok(`viewer ${hello.client_id} sees telemetry (mode ${tel.mode}), protocol ${hello.protocol}, handler timeout ${(1000 * hello.handler_limits.timeout_s).toFixed(0)} ms`);
+  // From here to the Stop: never a SafeStop, never a degraded state (nothing in this flow causes either).
+  const unwatchSafety = useMock ? () => {} : watch('no SafeStop and no degraded state before Stop', (t) =>
+    t.mode === 'safe_stop' ? `SafeStop, fault "${t.fault}"${t.fault === 'overrun' ? ' (missed control periods: the supervisor\'s overrun policy at idle)' : ''}`
+      : t.degraded ? `degraded "${t.degraded}"${t.degraded === 'haptic_lost' ? ' (the handler stream fell silent for longer than the watchdog)' : ''}` : null);
 
   await sleep(1500); // the control tick's statistics with only this (light) viewer connected
   const tickBefore = { ...tel.tick_us };
@@ -190,6 +221,17 @@ async function main() {
     }
     return { h: h >>> 0, lit };
   });
+
+  step(`the page open for ${watchS} s: no SafeStop, no degraded state`);
+  {
+    const t0 = Date.now(), o0 = tel.overruns;
+    while (Date.now() - t0 < watchS * 1000) {
+      await sleep(250);
+      throwIfViolated();
+      if (server && server.exitCode !== null) throw new StepFailure(`the server exited with ${server.exitCode}`);
+    }
+    ok(`${watchS} s with the page open: mode ${tel.mode}, no SafeStop, no degraded state (overruns counted: ${tel.overruns - o0})`);
+  }
 
   step('force plot receives data');
   const p0 = await page.evaluate(() => window.__palpa.forcePoints());
@@ -248,18 +290,53 @@ async function main() {
     ok('measured');
   }
 
-  step('Teleoperation');
-  await waitFor(() => page.isEnabled('#btn-teleop'), 'Teleoperation enabled');
-  await page.click('#btn-teleop');
-  await waitFor(() => tel.mode === 'teleoperation', 'telemetry mode = teleoperation');
-  await sleep(500); // the page's handler stream must keep the haptic watchdog quiet
-  if (tel.mode !== 'teleoperation') throw new StepFailure(`teleoperation did not hold: mode ${tel.mode}, degraded "${tel.degraded}"`);
-  ok('mode teleoperation (server), held for 0.5 s');
+  const holdMode = (mode) => watch(`mode ${mode} held`, (t) => (t.mode !== mode ? `mode changed to ${t.mode}${t.fault ? ` (fault ${t.fault})` : ''}${t.degraded ? ` (degraded ${t.degraded})` : ''}` : null));
+  const pos = (t) => [t.br_M_cp[3], t.br_M_cp[7], t.br_M_cp[11]];
+
+  step('Teleoperation with the virtual handler held for 10 s');
+  {
+    await waitFor(() => page.isEnabled('#btn-teleop'), 'Teleoperation enabled');
+    await page.click('#btn-teleop');
+    await waitFor(() => { throwIfViolated(); return tel.mode === 'teleoperation'; }, 'telemetry mode = teleoperation');
+    const unhold = holdMode('teleoperation');
+    const p0 = pos(tel);
+    let moved = 0, deadmanSeen = 0, samples = 0;
+    const unmeasure = watch('teleoperation measure', (t) => {
+      samples++;
+      if (t.deadman) deadmanSeen++;
+      moved = Math.max(moved, Math.hypot(...pos(t).map((x, i) => x - p0[i])));
+      return null;
+    });
+    // The dead-man (Shift) held for 10 s: 1.5 s moving +x (D), 1.5 s back (A), then still.
+    await page.mouse.move(5, 5); // keys go to the page, not to an input field
+    await page.keyboard.down('Shift');
+    const t0 = Date.now();
+    await page.keyboard.down('d');
+    await sleep(1500);
+    await page.keyboard.up('d');
+    await page.keyboard.down('a');
+    await sleep(1500);
+    await page.keyboard.up('a');
+    while (Date.now() - t0 < 10000) {
+      await sleep(200);
+      throwIfViolated();
+    }
+    await page.keyboard.up('Shift');
+    await sleep(300);
+    throwIfViolated();
+    unmeasure();
+    unhold();
+    if (deadmanSeen < 0.8 * samples) throw new StepFailure(`the dead-man was held for 10 s but telemetry showed it in only ${deadmanSeen} of ${samples} messages`);
+    if (moved < 0.002) throw new StepFailure(`the probe moved only ${(1000 * moved).toFixed(2)} mm while the handler moved 30 mm with the dead-man held`);
+    ok(`teleoperation held for 10 s with the dead-man (${deadmanSeen}/${samples} telemetry messages), probe moved up to ${(1000 * moved).toFixed(1)} mm`);
+  }
   await page.screenshot({ path: join(shots, '03-teleoperation.png') });
 
   step('Haptic feedback');
+  await waitFor(() => page.isEnabled('#btn-haptic'), 'Haptic feedback enabled');
   await page.click('#btn-haptic');
-  await waitFor(() => tel.mode === 'haptic_feedback' && tel.roi, 'telemetry mode = haptic_feedback with a roi');
+  await waitFor(() => { throwIfViolated(); return tel.mode === 'haptic_feedback' && tel.roi; }, 'telemetry mode = haptic_feedback with a roi');
+  const unholdHaptic = holdMode('haptic_feedback');
   ok(`mode haptic_feedback (server), roi u ${tel.roi.u.toFixed(1)} v ${tel.roi.v.toFixed(0)}`);
 
   step('drag the ROI on the strain map');
@@ -286,6 +363,20 @@ async function main() {
     `telemetry roi near u ${target.u.toFixed(1)}, v ${target.v.toFixed(0)} (was u ${r0.u.toFixed(1)}, v ${r0.v.toFixed(0)})`);
   ok(`ROI moved in telemetry: (${r0.u.toFixed(1)}, ${r0.v.toFixed(0)}) → (${tel.roi.u.toFixed(1)}, ${tel.roi.v.toFixed(0)})`);
   await page.screenshot({ path: join(shots, '04-haptic-roi.png') });
+  await sleep(2000);
+  throwIfViolated();
+  unholdHaptic();
+  ok('haptic feedback held through the drag and 2 s after');
+
+  step('the handler stream as the server received it');
+  {
+    const h = tel.handler, lim = 1000 * hello.handler_limits.timeout_s;
+    console.log(`e2e: handler stream at the server since Take control: ${h.gaps} gaps, inter-arrival p50 ${h.gap_ms.p50.toFixed(0)} ms, ` +
+      `p99 ${h.gap_ms.p99.toFixed(0)} ms, max ${h.gap_ms.max.toFixed(1)} ms (the session's watchdog: ${lim.toFixed(0)} ms)`);
+    if (!useMock && h.gaps < 100) throw new StepFailure(`only ${h.gaps} handler gaps measured since Take control: the stream is not running at 50 Hz`);
+    ok('handler stream measured');
+  }
+  unwatchSafety();
 
   step('Stop button');
   await page.click('#btn-stop');
@@ -300,6 +391,23 @@ async function main() {
   await page.keyboard.press('Escape');
   await waitFor(() => tel.mode === 'safe_stop', 'telemetry mode = safe_stop after Escape');
   ok('Reset → idle, Escape → safe_stop (server)');
+
+  step('a request the mode machine refuses is shown as refused');
+  {
+    // A page whose view lags the server's would send it: enable the (rightly disabled) button and press it.
+    await page.evaluate(() => {
+      const b = document.getElementById('btn-teleop');
+      b.disabled = false;
+      b.click();
+    });
+    const reason = await waitFor(() => page.evaluate(() => {
+      const el = document.getElementById('refusal');
+      return el && !el.hidden ? el.textContent : null;
+    }), 'the page to show the refusal');
+    if (!/refused: in safe stop: only an operator reset leaves it/.test(reason)) throw new StepFailure(`the refusal shown is "${reason}", expected the mode machine's reason for teleoperation in safe stop`);
+    if (tel.mode !== 'safe_stop') throw new StepFailure(`a refused request changed the mode to ${tel.mode}`);
+    ok(`shown: "${reason}"`);
+  }
 
   step('no errors in the page');
   if (pageErrors.length) throw new StepFailure(`page errors:\n  ${pageErrors.join('\n  ')}`);

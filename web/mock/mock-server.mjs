@@ -31,7 +31,7 @@ const probe = { convex: true, lines: 128, samples: 5120, radius_m: 0.0398, pitch
 const fan = { width: 460, height: 420, x_min_m: -0.07, z_min_m: 0.01, pixel_m: 0.0002 };
 const grid = { lines: 128, samples: 560, offset: [0, 30.5], spacing: [1, 9] };
 const limits = { f0_N: [1, 10], delta_f_N: [0, 6], period_s: [0.5, 10], lambda_f_per_s: [1, 50], lambda_te_per_s: [0.5, 20], force_ceiling_N: 20 };
-const handlerLimits = { translation_m: 0.05, rotation_rad: 0.5 };
+const handlerLimits = { translation_m: 0.05, rotation_rad: 0.5, timeout_s: 0.3 };
 const PARAMS = ['f0_N', 'delta_f_N', 'period_s', 'lambda_f_per_s', 'lambda_te_per_s'];
 const phantomTop = [0.5, 0.0, 0.1], phantomSize = [0.14, 0.1, 0.14];
 const jointNames = ['joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6'];
@@ -69,6 +69,7 @@ const S = {
   params: { f0_N: 5, delta_f_N: 3, period_s: 2, lambda_f_per_s: 20, lambda_te_per_s: 6 },
   palpation_t0: 0, roi: null, recording: false, frame_id: 0,
   controller: null, handler: { deadman: false, translation_m: [0, 0, 0], rotation_rad: [0, 0, 0] }, handler_t: -1, silence_s: 0,
+  gaps: [], handler_wall: -1, // the controller's handler inter-arrival times, ms (telemetry `handler`)
   probeOffset: [0, 0, 0],
 };
 const contact = () => S.f_meas > 0.5;
@@ -83,8 +84,8 @@ function request(name) {
       S.roi = null;
       return { ok: true };
     case 'reset':
-      if (from !== 'safe_stop') return reject('reset is only accepted in safe stop');
-      S.mode = 'idle';
+      if (from !== 'safe_stop' && !S.degraded) return reject('reset is only accepted in safe stop');
+      if (from === 'safe_stop') S.mode = 'idle';
       S.fault = '';
       S.degraded = '';
       return { ok: true };
@@ -99,9 +100,9 @@ function request(name) {
       if (from === 'safe_stop') return reject('in safe stop: only an operator reset leaves it');
       if (from === 'idle') return reject('palpation has not been started');
       if (from === name) return reject('already in the requested mode');
+      if (S.degraded === 'haptic_lost') return reject('the haptic device was lost (its stream fell silent): Reset clears the degraded state');
       if (!contact()) return reject('the probe is not in contact with the tissue');
       S.mode = name;
-      S.degraded = '';
       S.handler_t = S.t;
       S.silence_s = 0;
       S.roi = name === 'haptic_feedback' ? { u: 63.5, v: 1714, w_lines: 3.6, h_samples: 260, strain: 0.011, k: 410 } : null;
@@ -144,7 +145,7 @@ wss.on('connection', (ws) => {
   const me = { id: nextClient++, ws };
   clients.add(me);
   ws.send(JSON.stringify({
-    type: 'hello', protocol: 1, client_id: me.id, controller_id: S.controller,
+    type: 'hello', protocol: 2, client_id: me.id, controller_id: S.controller,
     robot: { name: 'viper_s850', urdf: '/robot.urdf', joints: jointNames, base_link: 'base_link', tip_link: 'flange', phantom_top_center_br_m: phantomTop, phantom_size_m: phantomSize },
     probe, fan, strain_grid: grid, limits, params: S.params, handler_limits: handlerLimits, telemetry_rate_hz: 30,
   }));
@@ -168,6 +169,10 @@ wss.on('connection', (ws) => {
       return m.type === 'handler' ? undefined : err(`viewer ${me.id} does not hold control (viewer ${S.controller ?? 'nobody'} does): send take_control first`);
     switch (m.type) {
       case 'take_control':
+        if (S.controller !== me.id) {
+          S.gaps = [];
+          S.handler_wall = -1;
+        }
         S.controller = me.id;
         ack();
         return controlNote();
@@ -178,10 +183,10 @@ wss.on('connection', (ws) => {
       case 'command': {
         if (typeof m.name !== 'string') return err('command.name: expected a string');
         const r = request(m.name);
-        return r.ok ? ack() : err(`${m.name} refused in ${S.mode}: ${r.why}`);
+        return r.ok ? ack() : reply({ type: 'refused', id, reason: r.why });
       }
       case 'set_params': {
-        if (S.mode !== 'idle') return err(`set_params is only accepted in idle (mode is ${S.mode})`);
+        if (S.mode !== 'idle') return reply({ type: 'refused', id, reason: 'parameters can be changed only in idle (stop, reset, then set them)' });
         if (typeof m.params !== 'object' || m.params === null) return err('set_params.params: expected an object');
         for (const [k, v] of Object.entries(m.params)) {
           if (!PARAMS.includes(k)) return err(`set_params: unknown parameter "${k}" (expected ${PARAMS.join(', ')})`);
@@ -197,12 +202,16 @@ wss.on('connection', (ws) => {
         if (t.some((x) => Math.abs(x) > handlerLimits.translation_m + 1e-12)) return err(`handler.translation_m: each component within ±${handlerLimits.translation_m} m`);
         if (Math.hypot(...r) > handlerLimits.rotation_rad + 1e-12) return err(`handler.rotation_rad: norm at most ${handlerLimits.rotation_rad} rad`);
         S.handler = { deadman: m.deadman, translation_m: t, rotation_rad: r };
+        const now = performance.now();
+        if (S.handler_wall >= 0) S.gaps.push(now - S.handler_wall);
+        if (S.gaps.length > 20000) S.gaps.splice(0, 10000);
+        S.handler_wall = now;
         S.handler_t = S.t;
         S.silence_s = 0;
         return undefined;
       }
       case 'roi': {
-        if (S.mode !== 'haptic_feedback') return err(`roi is only accepted in haptic_feedback (mode is ${S.mode})`);
+        if (S.mode !== 'haptic_feedback') return reply({ type: 'refused', id, reason: 'the ROI can be moved only in haptic feedback' });
         if (typeof m.u !== 'number' || typeof m.v !== 'number' || !(m.u >= 0 && m.u <= probe.lines - 1 && m.v >= 0 && m.v <= probe.samples - 1))
           return err(`roi: u in [0, ${probe.lines - 1}] and v in [0, ${probe.samples - 1}] expected`);
         S.roi.u = m.u;
@@ -238,11 +247,11 @@ const physics = setInterval(() => {
     S.f_des = Math.min(1, tp / 1.5) * p.f0_N + (tp > 2 ? p.delta_f_N * Math.sin((2 * Math.PI * (tp - 2)) / p.period_s) : 0);
   }
   S.f_meas += (S.f_des - S.f_meas) * Math.min(1, dt * 8);
-  // The haptic watchdog, as the server's: 100 ms without a handler message. Only time during which
+  // The haptic watchdog, as the server's: handler_limits.timeout_s without a handler message. Only time during which
   // this loop itself ran on schedule counts (each tick adds at most 20 ms), so that a stall of the
   // mock's own process on a loaded machine (messages waiting unread) does not count against the page.
   S.silence_s += Math.min(dt, 0.02);
-  if ((S.mode === 'teleoperation' || S.mode === 'haptic_feedback') && S.silence_s > 0.1) {
+  if ((S.mode === 'teleoperation' || S.mode === 'haptic_feedback') && S.silence_s > handlerLimits.timeout_s) {
     console.log(`mock: haptic watchdog: no handler message for ${((t - S.handler_t) * 1000).toFixed(0)} ms (mock loop's worst gap ${(maxLag * 1000).toFixed(0)} ms), ${S.mode} → palpation`);
     S.mode = 'palpation'; // the haptic watchdog, as the server's
     S.degraded = 'haptic_lost';
@@ -251,6 +260,12 @@ const physics = setInterval(() => {
   if (S.mode === 'teleoperation' && S.handler.deadman) S.probeOffset = S.handler.translation_m.map((x) => x * 0.5);
   S.haptic_fz = S.mode === 'haptic_feedback' && S.handler.deadman ? -Math.max(0, -S.handler.translation_m[2]) * (S.roi?.k ?? 0) * 0.05 : 0;
 }, 5);
+
+function gapStats() {
+  const g = [...S.gaps].sort((a, b) => a - b);
+  const q = (p) => (g.length ? g[Math.min(g.length - 1, Math.max(0, Math.ceil(p * g.length) - 1))] : 0);
+  return { gaps: g.length, gap_ms: { p50: q(0.5), p99: q(0.99), max: g.length ? g[g.length - 1] : 0 } };
+}
 
 const telemetry = setInterval(() => {
   const c = contact();
@@ -263,6 +278,7 @@ const telemetry = setInterval(() => {
     rf_latency_s: 0.05, tick_us: { median: 35 + rand() * 3, p99: 80 + rand() * 10, max: 120 },
     roi: S.roi, q, br_M_cp: [1, 0, 0, pos[0], 0, 0, 1, pos[1], 0, -1, 0, pos[2], 0, 0, 0, 1],
     controller_id: S.controller, viewers: clients.size, recording: S.recording, deadman: S.handler.deadman, params: S.params,
+    handler: gapStats(),
   });
 }, 1000 / 30);
 

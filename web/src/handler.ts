@@ -13,6 +13,9 @@
  */
 import type { HandlerLimits } from './protocol';
 
+/** The pose limits of the handler (hello.handler_limits without the timeout). */
+export type PoseLimits = Pick<HandlerLimits, 'translation_m' | 'rotation_rad'>;
+
 export type Vec3 = [number, number, number];
 
 export interface HandlerMessage {
@@ -23,7 +26,7 @@ export interface HandlerMessage {
 }
 
 /** Clamp a pose into the handler limits (components of t to ±translation_m; θu scaled down to norm rotation_rad). Non-finite values become 0. */
-export function clampHandler(t: readonly number[], r: readonly number[], lim: HandlerLimits): { translation_m: Vec3; rotation_rad: Vec3 } {
+export function clampHandler(t: readonly number[], r: readonly number[], lim: PoseLimits): { translation_m: Vec3; rotation_rad: Vec3 } {
   const fin = (x: number | undefined) => (x !== undefined && Number.isFinite(x) ? x : 0);
   const T = lim.translation_m;
   const translation_m = [0, 1, 2].map((i) => Math.min(T, Math.max(-T, fin(t[i])))) as Vec3;
@@ -59,7 +62,7 @@ export class VirtualHandler {
   rotation: Vec3 = [0, 0, 0];
   deadman = false;
 
-  constructor(public limits: HandlerLimits, private readonly rates: HandlerRates = DEFAULT_RATES) {}
+  constructor(public limits: PoseLimits, private readonly rates: HandlerRates = DEFAULT_RATES) {}
 
   reset(): void {
     this.translation = [0, 0, 0];
@@ -100,4 +103,72 @@ export class VirtualHandler {
 export function padFraction(px: number, py: number, w: number, h: number): { x: number; z: number } {
   const c = (v: number) => Math.min(1, Math.max(-1, v));
   return { x: c((2 * px) / w - 1), z: c(1 - (2 * py) / h) };
+}
+
+/** What the page knows of the operator's inputs, posted to the network worker (structured-clone friendly). */
+export interface HandlerInputState {
+  keys: string[];
+  pad: { x: number; z: number } | null;
+  gamepadAxes: number[] | null;
+  deadman: boolean;
+}
+
+/** The page posts its input state on every change and at least this often (a heartbeat), ms. */
+export const INPUT_HEARTBEAT_MS = 50;
+/** Input state older than this no longer holds the dead-man (the page stopped answering), ms. */
+export const INPUT_STALE_MS = 250;
+/** The handler stream's period, ms (50 Hz; PROTOCOL.md asks 30-60 Hz). */
+export const HANDLER_PERIOD_MS = 20;
+
+/**
+ * The handler stream as the network worker runs it, on its own timer: the
+ * worker integrates the virtual handler from the latest input state the page
+ * posted, so a busy page neither stops the stream nor stalls the pose. Input
+ * state older than INPUT_STALE_MS releases the dead-man (the probe holds
+ * still; the stream goes on, so the session's watchdog stays quiet): a page
+ * that stopped answering cannot leave a key or the dead-man held.
+ */
+export class HandlerStream {
+  readonly handler: VirtualHandler;
+  private input: HandlerInputState = { keys: [], pad: null, gamepadAxes: null, deadman: false };
+  private inputAt = -Infinity;
+  private lastTick: number | null = null;
+
+  constructor(limits: PoseLimits, rates: HandlerRates = DEFAULT_RATES, private readonly staleMs = INPUT_STALE_MS) {
+    this.handler = new VirtualHandler(limits, rates);
+  }
+
+  setInput(s: HandlerInputState, now: number): void {
+    this.input = s;
+    this.inputAt = now;
+  }
+
+  /** Whether the page's last input state is still believed at `now`. */
+  fresh(now: number): boolean {
+    return now - this.inputAt < this.staleMs;
+  }
+
+  /** Restart the integration clock (the stream starts again). */
+  restart(now: number): void {
+    this.lastTick = now;
+  }
+
+  /** One tick at `now` (ms): the message to send. dt is capped at 0.1 s (a stalled timer does not make the pose jump). */
+  tick(now: number): HandlerMessage {
+    const dt = this.lastTick === null ? 0 : Math.min(0.1, Math.max(0, (now - this.lastTick) / 1000));
+    this.lastTick = now;
+    const held = this.fresh(now) && this.input.deadman;
+    return this.handler.step(dt, {
+      keys: new Set(held ? this.input.keys : []),
+      pad: held ? this.input.pad : null,
+      gamepadAxes: held ? this.input.gamepadAxes : null,
+      deadman: held,
+    });
+  }
+
+  /** The message that ends a stream: the last pose, dead-man released. */
+  release(): HandlerMessage {
+    this.handler.deadman = false;
+    return { type: 'handler', deadman: false, translation_m: [...this.handler.translation], rotation_rad: [...this.handler.rotation] };
+  }
 }

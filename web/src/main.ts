@@ -6,7 +6,7 @@ import './style.css';
 import { buildLut, colourAt, colourise, greyToRgba, legendTicks, type OverlayStyle } from './colormap';
 import { consoleSocketUrl, type ConnState } from './connection';
 import { roiOutlineFan, roiRectMap, type Geometry, type RoiBox, type UV } from './geometry';
-import { VirtualHandler, padFraction } from './handler';
+import { INPUT_HEARTBEAT_MS, padFraction, type HandlerInputState, type HandlerMessage } from './handler';
 import { commandAllowed, MODE_LABEL } from './modes';
 import { LivePlot } from './plots';
 import {
@@ -90,6 +90,11 @@ net.onmessage = (ev: MessageEvent<FromWorker>) => {
     case 'stats':
       Object.assign(netStats, m);
       break;
+    case 'pose':
+      pose = m.msg;
+      poseFresh = m.fresh;
+      drawHandler();
+      break;
   }
 };
 
@@ -102,7 +107,12 @@ const hapticPlot = new LivePlot($('plot-haptic'), [{ label: 'haptic Fz', stroke:
 // ?view3d=0 leaves the 3D view out (a slow machine without a GPU: software WebGL is costly)
 const want3d = new URLSearchParams(location.search).get('view3d') !== '0';
 const robotView = want3d ? new RobotView($('view3d')) : null;
-const handler = new VirtualHandler({ translation_m: 0.05, rotation_rad: 0.5 });
+/** The virtual handler's pose as the network worker last sent it (the worker integrates it: handler.ts HandlerStream). */
+let pose: HandlerMessage = { type: 'handler', deadman: false, translation_m: [0, 0, 0], rotation_rad: [0, 0, 0] };
+let poseFresh = true;
+let handlerLimits = { translation_m: 0.05, rotation_rad: 0.5, timeout_s: 0.1 };
+/** Refusals the session sent (newest last, at most 20), for the page and the end-to-end test. */
+const refusals: { what: string; reason: string; at: number }[] = [];
 
 // Read-only hooks for the end-to-end test (and for a curious operator's devtools).
 (window as unknown as { __palpa: object }).__palpa = {
@@ -117,10 +127,12 @@ const handler = new VirtualHandler({ translation_m: 0.05, rotation_rad: 0.5 });
   clientId: () => hello?.client_id ?? null,
   geometry: () => geom,
   roi: () => tel?.roi ?? null,
+  refusals: () => refusals.map((r) => ({ what: r.what, reason: r.reason })),
+  handlerGaps: () => tel?.handler ?? null,
 };
 
 // ------------------------------------------------------------------ messages
-function log(kind: 'err' | 'ok' | 'info', text: string): void {
+function log(kind: 'err' | 'ok' | 'info' | 'refused', text: string): void {
   const el = $('log');
   const line = document.createElement('div');
   line.className = kind;
@@ -141,6 +153,7 @@ function send(m: ClientMessage): boolean {
 /** Send a command with a fresh id; `what` describes it in the log when the reply comes. */
 function sendCmd(m: WithoutId<Exclude<ClientMessage, { type: 'handler' }>>, what: string): void {
   const id = nextId++;
+  if (m.type === 'command') $('refusal').hidden = true; // a new request: the last refusal no longer applies
   pending.set(id, what);
   if (!send({ ...m, id } as ClientMessage)) pending.delete(id);
 }
@@ -173,6 +186,19 @@ function onText(text: string): void {
       if (what?.startsWith('set parameters')) showParamsMsg(`server refused: ${m.message}`, false);
       break;
     }
+    case 'refused': {
+      // The session refused a valid request in its state (nothing changed): say so where the buttons are.
+      const what = (m.id !== null ? pending.get(m.id) : undefined) ?? 'request';
+      if (m.id !== null) pending.delete(m.id);
+      log('refused', `${what}: REFUSED — ${m.reason}`);
+      refusals.push({ what, reason: m.reason, at: performance.now() });
+      if (refusals.length > 20) refusals.shift();
+      const el = $('refusal');
+      el.textContent = `${what} refused: ${m.reason}`;
+      el.hidden = false;
+      if (what.startsWith('set parameters')) showParamsMsg(`refused: ${m.reason}`, false);
+      break;
+    }
     case 'control':
       if (tel) {
         tel.controller_id = m.controller_id;
@@ -187,7 +213,8 @@ function onText(text: string): void {
 function onHello(h: Hello): void {
   hello = h;
   geom = { probe: h.probe, fan: h.fan, strain_grid: h.strain_grid };
-  handler.limits = h.handler_limits;
+  handlerLimits = h.handler_limits;
+  toNet({ op: 'limits', limits: { translation_m: h.handler_limits.translation_m, rotation_rad: h.handler_limits.rotation_rad } });
   log('info', `connected as viewer ${h.client_id} (${h.robot.name})`);
   for (const [id, w, ht] of [['bmode', h.fan.width, h.fan.height], ['overlay', h.fan.width, h.fan.height], ['strain-map', h.strain_grid.lines, h.strain_grid.samples]] as const) {
     const c = $<HTMLCanvasElement>(id);
@@ -267,6 +294,10 @@ function renderStatus(): void {
   const me = holdsControl();
   stat('st-control', tel.controller_id === null ? `nobody · ${tel.viewers} viewing` : me ? `you · ${tel.viewers} viewing` : `viewer ${tel.controller_id} · ${tel.viewers} viewing`, me ? 'ok' : '');
   stat('st-rec', tel.recording ? '● REC' : 'off', tel.recording ? 'bad' : '');
+  // The handler stream as the server receives it (this controller's), against the session's watchdog.
+  const g = tel.handler.gap_ms, lim = handlerLimits.timeout_s * 1000;
+  stat('st-handler', me && tel.handler.gaps > 0 ? `${g.p99.toFixed(0)} / ${g.max.toFixed(0)} ms` : '—', !me || tel.handler.gaps === 0 ? '' : g.max >= lim ? 'bad' : g.max >= 0.5 * lim ? 'warn' : 'ok');
+  $('st-handler').title = `handler stream inter-arrival at the server: p50 ${g.p50.toFixed(0)} ms, p99 ${g.p99.toFixed(0)} ms, max ${g.max.toFixed(0)} ms over ${tel.handler.gaps} gaps; the session's watchdog trips at ${lim.toFixed(0)} ms`;
   const rec = $<HTMLInputElement>('rec');
   if (document.activeElement !== rec) rec.checked = tel.recording;
   if (tel.fault || tel.mode === 'safe_stop') {
@@ -296,11 +327,12 @@ function updateButtons(): void {
   const me = holdsControl() && connState === 'open';
   const mode = tel?.mode ?? 'idle';
   const contact = tel?.contact ?? false;
+  const degraded = tel?.degraded ?? '';
   $<HTMLButtonElement>('btn-take').disabled = !hello || me;
   $<HTMLButtonElement>('btn-release').disabled = !me;
   for (const b of document.querySelectorAll<HTMLButtonElement>('button[data-cmd]')) {
     const cmd = b.dataset.cmd as CommandName;
-    b.disabled = !me || !tel || !commandAllowed(cmd, mode, contact);
+    b.disabled = !me || !tel || !commandAllowed(cmd, mode, contact, degraded);
     b.classList.toggle('active', (cmd === 'start_palpation' && mode === 'palpation') || cmd === mode);
   }
   $<HTMLButtonElement>('btn-apply').disabled = !me || mode !== 'idle';
@@ -401,7 +433,6 @@ $('params').addEventListener('submit', (e) => {
 const keys = new Set<string>();
 let shiftHeld = false, buttonHeld = false, padHeld = false;
 let pad: { x: number; z: number } | null = null;
-let lastTick = performance.now();
 
 function gamepadState(): { axes: readonly number[] | null; deadman: boolean } {
   const pads = navigator.getGamepads ? navigator.getGamepads() : [];
@@ -411,23 +442,28 @@ function gamepadState(): { axes: readonly number[] | null; deadman: boolean } {
   return { axes: gp.axes, deadman: held };
 }
 
-function handlerTick(): void {
-  const now = performance.now();
-  const dt = Math.min(0.1, (now - lastTick) / 1000);
-  lastTick = now;
+/** The operator's inputs now, for the network worker (which integrates the handler on its own timer). */
+function inputState(): HandlerInputState {
   const gp = gamepadState();
-  $('gamepad-state').textContent = gp.axes ? 'gamepad: L1/R1 = dead-man' : 'no gamepad';
-  const deadman = shiftHeld || buttonHeld || padHeld || gp.deadman;
-  const m = handler.step(dt, { keys, pad: padHeld ? pad : null, gamepadAxes: gp.axes, deadman });
-  toNet({ op: 'handler', msg: m }); // the worker sends the newest pose at 50 Hz
-  drawHandler();
+  return {
+    keys: [...keys],
+    pad: padHeld ? pad : null,
+    gamepadAxes: gp.axes ? [...gp.axes] : null,
+    deadman: shiftHeld || buttonHeld || padHeld || gp.deadman,
+  };
+}
+function postInput(): void {
+  if (handlerTimer !== null) toNet({ op: 'input', input: inputState() });
+}
+function inputTick(): void {
+  $('gamepad-state').textContent = navigator.getGamepads && Array.from(navigator.getGamepads()).some((g) => g && g.connected) ? 'gamepad: L1/R1 = dead-man' : 'no gamepad';
+  postInput(); // the heartbeat (and the gamepad, which only the page can poll)
 }
 function startHandlerStream(): void {
-  lastTick = performance.now();
-  handlerTick();
-  handlerTimer = setInterval(handlerTick, 20);
-  toNet({ op: 'stream', on: true }); // 50 Hz from the worker (PROTOCOL.md: 30-60 Hz, the server's watchdog trips after 100 ms)
-  log('info', 'you hold control: handler stream on (50 Hz)');
+  handlerTimer = setInterval(inputTick, INPUT_HEARTBEAT_MS);
+  inputTick();
+  toNet({ op: 'stream', on: true }); // 50 Hz from the worker (PROTOCOL.md: 30-60 Hz)
+  log('info', `you hold control: handler stream on (50 Hz; the session's watchdog trips after ${(handlerLimits.timeout_s * 1000).toFixed(0)} ms of silence)`);
 }
 function stopHandlerStream(): void {
   if (handlerTimer === null) return;
@@ -437,14 +473,14 @@ function stopHandlerStream(): void {
   toNet({ op: 'stream', on: false }); // the worker sends a last message with the dead-man released
 }
 function drawHandler(): void {
-  const L = handler.limits.translation_m;
+  const L = handlerLimits.translation_m;
   const dot = $('pad-dot');
-  dot.style.left = `${50 + (handler.translation[0] / L) * 50}%`;
-  dot.style.top = `${50 - (handler.translation[2] / L) * 50}%`;
-  const t = handler.translation.map((x) => (x * 1000).toFixed(1).padStart(6)).join(' ');
-  $('handler-readout').textContent = `t [mm] ${t}\nrz ${(handler.rotation[2] * 180 / Math.PI).toFixed(1)}°  ${handler.deadman ? 'ENABLED' : 'released'}`;
-  $('pad').classList.toggle('held', handler.deadman);
-  $('btn-deadman').classList.toggle('held', handler.deadman);
+  dot.style.left = `${50 + (pose.translation_m[0] / L) * 50}%`;
+  dot.style.top = `${50 - (pose.translation_m[2] / L) * 50}%`;
+  const t = pose.translation_m.map((x) => (x * 1000).toFixed(1).padStart(6)).join(' ');
+  $('handler-readout').textContent = `t [mm] ${t}\nrz ${(pose.rotation_rad[2] * 180 / Math.PI).toFixed(1)}°  ${pose.deadman ? 'ENABLED' : poseFresh ? 'released' : 'released (page not answering)'}`;
+  $('pad').classList.toggle('held', pose.deadman);
+  $('btn-deadman').classList.toggle('held', pose.deadman);
 }
 
 const padEl = $('pad');
@@ -454,15 +490,18 @@ padEl.addEventListener('pointerdown', (e) => {
   padHeld = true;
   const r = padEl.getBoundingClientRect();
   pad = padFraction(e.clientX - r.left, e.clientY - r.top, r.width, r.height);
+  postInput();
 });
 padEl.addEventListener('pointermove', (e) => {
   if (!padHeld) return;
   const r = padEl.getBoundingClientRect();
   pad = padFraction(e.clientX - r.left, e.clientY - r.top, r.width, r.height);
+  postInput();
 });
 const padUp = () => {
   padHeld = false;
   pad = null;
+  postInput();
 };
 padEl.addEventListener('pointerup', padUp);
 padEl.addEventListener('pointercancel', padUp);
@@ -470,13 +509,15 @@ const dm = $('btn-deadman');
 dm.addEventListener('pointerdown', (e) => {
   dm.setPointerCapture(e.pointerId);
   buttonHeld = true;
+  postInput();
 });
-dm.addEventListener('pointerup', () => (buttonHeld = false));
-dm.addEventListener('pointercancel', () => (buttonHeld = false));
-$('btn-recentre').onclick = () => {
-  handler.reset();
-  drawHandler();
+const dmUp = () => {
+  buttonHeld = false;
+  postInput();
 };
+dm.addEventListener('pointerup', dmUp);
+dm.addEventListener('pointercancel', dmUp);
+$('btn-recentre').onclick = () => toNet({ op: 'recentre' });
 
 const HANDLER_KEYS = new Set(['w', 'a', 's', 'd', 'r', 'f', 'q', 'e']);
 window.addEventListener('keydown', (e) => {
@@ -489,15 +530,18 @@ window.addEventListener('keydown', (e) => {
   if (e.key === 'Shift') shiftHeld = true;
   const k = e.key.toLowerCase();
   if (!inField && HANDLER_KEYS.has(k)) keys.add(k);
+  if (!e.repeat) postInput();
 });
 window.addEventListener('keyup', (e) => {
   if (e.key === 'Shift') shiftHeld = false;
   keys.delete(e.key.toLowerCase());
+  postInput();
 });
 window.addEventListener('blur', () => {
   // losing focus releases everything: a dead-man must never stick
   shiftHeld = buttonHeld = padHeld = false;
   keys.clear();
+  postInput();
 });
 
 // ------------------------------------------------------------------ ROI drag

@@ -1,35 +1,35 @@
 /**
  * The console's network worker: it owns the WebSocket (so that a busy or
- * frozen page cannot stall the handler stream the server's 100 ms haptic
- * watchdog listens to), reconnects with back-off, forwards text messages to
- * the page, and hands images on. It does nothing heavy: the 20 ms handler
- * timer must never wait behind image decoding (measured: with the decoding
- * here, a loaded machine stretched the stream's gaps past the server's 100 ms
- * watchdog), so the page decodes the images it is about to draw.
+ * frozen page cannot stall the handler stream the session's haptic watchdog
+ * listens to), reconnects with back-off, forwards text messages to the page,
+ * and hands images on. It does nothing heavy: the 20 ms handler timer must
+ * never wait behind image decoding (measured: with the decoding here, a
+ * loaded machine stretched the stream's gaps past a 100 ms watchdog), so the
+ * page decodes the images it is about to draw.
  *
  * Nothing queues: per image kind only the newest message is kept, and one is
  * posted only once the page took the previous one of that kind (it
  * acknowledges each), so a slow page sees fewer frames, never older ones.
  *
- * Handler stream (PROTOCOL.md `handler`): the page posts its virtual
- * handler's pose whenever it computes one; the worker sends the latest pose
- * every 20 ms (50 Hz) while streaming is on. The dead-man is passed on as
- * held only while the page's last update is under STALE_MS old: a page that
- * stops answering releases the dead-man (the probe holds still) but keeps the
- * stream alive.
+ * Handler stream (PROTOCOL.md `handler`): generated here, on this worker's
+ * own 20 ms timer (HandlerStream, handler.ts): the page posts the operator's
+ * input state (keys, pad, gamepad axes, dead-man) on every change and as a
+ * heartbeat; the worker integrates the virtual handler from the latest one
+ * and sends its pose every tick while streaming is on. Input state older
+ * than INPUT_STALE_MS releases the dead-man (the probe holds still) but the
+ * stream goes on. The pose goes back to the page for drawing.
  */
 /// <reference lib="webworker" />
 import { backoffDelay } from './connection';
 import { parseImage, type ImageKind } from './protocol';
-import type { HandlerMessage } from './handler';
-
-export const HANDLER_PERIOD_MS = 20;
-export const STALE_MS = 150;
+import { HANDLER_PERIOD_MS, HandlerStream, type HandlerInputState, type HandlerMessage, type PoseLimits } from './handler';
 
 export type ToWorker =
   | { op: 'connect'; url: string }
   | { op: 'send'; text: string }
-  | { op: 'handler'; msg: HandlerMessage }
+  | { op: 'input'; input: HandlerInputState }
+  | { op: 'limits'; limits: PoseLimits }
+  | { op: 'recentre' }
   | { op: 'stream'; on: boolean }
   | { op: 'ack'; kind: ImageKind };
 
@@ -38,7 +38,8 @@ export type FromWorker =
   | { op: 'text'; text: string }
   | { op: 'raw'; kind: ImageKind; buf: ArrayBuffer }
   | { op: 'error'; message: string }
-  | { op: 'stats'; received: number; dropped: number; buffered: number };
+  | { op: 'stats'; received: number; dropped: number; buffered: number }
+  | { op: 'pose'; msg: HandlerMessage; fresh: boolean };
 
 const post = (m: FromWorker, transfer: Transferable[] = []) => (self as unknown as Worker).postMessage(m, transfer);
 
@@ -126,15 +127,19 @@ function forwardReady(): void {
 }
 
 // ------------------------------------------------------------------ handler stream
-let handler: HandlerMessage | null = null;
-let handlerAt = 0;
+let stream = new HandlerStream({ translation_m: 0.05, rotation_rad: 0.5 });
 let streamTimer: ReturnType<typeof setInterval> | null = null;
+let lastPosePost = 0;
+const POSE_POST_MS = 50; // the page draws the pad at most this often
 
 function handlerTick(): void {
-  if (!handler) return;
-  const fresh = performance.now() - handlerAt < STALE_MS;
-  const m: HandlerMessage = fresh ? handler : { ...handler, deadman: false };
+  const now = performance.now();
+  const m = stream.tick(now);
   if (ws && ws.bufferedAmount < 65536) sendText(JSON.stringify(m)); // a congested link skips ticks, never queues them
+  if (now - lastPosePost >= POSE_POST_MS) {
+    lastPosePost = now;
+    post({ op: 'pose', msg: m, fresh: stream.fresh(now) });
+  }
 }
 
 setInterval(() => post({ op: 'stats', received, dropped, buffered: ws?.bufferedAmount ?? 0 }), 1000);
@@ -149,16 +154,28 @@ self.onmessage = (ev: MessageEvent<ToWorker>) => {
     case 'send':
       if (!sendText(m.text)) post({ op: 'error', message: 'not connected: message not sent' });
       break;
-    case 'handler':
-      handler = m.msg;
-      handlerAt = performance.now();
+    case 'input':
+      stream.setInput(m.input, performance.now());
+      break;
+    case 'limits':
+      if (streamTimer === null) stream = new HandlerStream(m.limits);
+      else stream.handler.limits = m.limits;
+      break;
+    case 'recentre':
+      stream.handler.reset();
       break;
     case 'stream':
-      if (m.on && streamTimer === null) streamTimer = setInterval(handlerTick, HANDLER_PERIOD_MS);
+      if (m.on && streamTimer === null) {
+        stream.restart(performance.now());
+        handlerTick();
+        streamTimer = setInterval(handlerTick, HANDLER_PERIOD_MS);
+      }
       if (!m.on && streamTimer !== null) {
         clearInterval(streamTimer);
         streamTimer = null;
-        if (handler) sendText(JSON.stringify({ ...handler, deadman: false }));
+        const last = stream.release();
+        sendText(JSON.stringify(last));
+        post({ op: 'pose', msg: last, fresh: false });
       }
       break;
     case 'ack':

@@ -1,5 +1,5 @@
 /**
- * palpa console protocol v1 (web/PROTOCOL.md): message types, validation of
+ * palpa console protocol v2 (web/PROTOCOL.md): message types, validation of
  * what the server sends, encoding of what the client sends.
  *
  * Every decoder checks type and shape and throws a ProtocolError that names
@@ -7,7 +7,7 @@
  * (a malformed message never reaches the views).
  */
 
-export const PROTOCOL_VERSION = 1;
+export const PROTOCOL_VERSION = 2;
 
 export class ProtocolError extends Error {
   override name = 'ProtocolError';
@@ -58,6 +58,14 @@ export interface StrainGrid {
 export interface HandlerLimits {
   translation_m: number;
   rotation_rad: number;
+  /** the session's haptic watchdog for this handler, s (no handler message for this long: haptic_lost) */
+  timeout_s: number;
+}
+
+/** The handler stream's inter-arrival times at the server since this controller took control, ms. */
+export interface HandlerStats {
+  gaps: number;
+  gap_ms: { p50: number; p99: number; max: number };
 }
 
 export interface Hello {
@@ -108,13 +116,16 @@ export interface Telemetry {
   recording: boolean;
   deadman: boolean;
   params: Params;
+  handler: HandlerStats;
 }
 
 export interface Ack { type: 'ack'; id: number }
 export interface ErrorReply { type: 'error'; id: number | null; message: string }
+/** A valid request the session refused in its current state (nothing changed); `reason` is the mode machine's. */
+export interface Refused { type: 'refused'; id: number | null; reason: string }
 export interface ControlNote { type: 'control'; controller_id: number | null; viewers: number }
 
-export type ServerText = Hello | Telemetry | Ack | ErrorReply | ControlNote;
+export type ServerText = Hello | Telemetry | Ack | ErrorReply | Refused | ControlNote;
 
 export type ImageKind = 'bmode_fan' | 'strain_fan' | 'strain_map';
 export interface ImageHeader {
@@ -248,7 +259,11 @@ export function parseHello(o: Obj): Hello {
     strain_grid,
     limits,
     params: parseParams(o.params, 'hello.params'),
-    handler_limits: { translation_m: num(h, 'translation_m', 'hello.handler_limits'), rotation_rad: num(h, 'rotation_rad', 'hello.handler_limits') },
+    handler_limits: {
+      translation_m: num(h, 'translation_m', 'hello.handler_limits'),
+      rotation_rad: num(h, 'rotation_rad', 'hello.handler_limits'),
+      timeout_s: num(h, 'timeout_s', 'hello.handler_limits'),
+    },
     telemetry_rate_hz: num(o, 'telemetry_rate_hz', w),
   };
 }
@@ -270,6 +285,12 @@ export function parseTelemetry(o: Obj): Telemetry {
       k: num(r, 'k', 'telemetry.roi'),
     };
   }
+  const hs = obj(o.handler, 'telemetry.handler');
+  const gm = obj(hs.gap_ms, 'telemetry.handler.gap_ms');
+  const handler: HandlerStats = {
+    gaps: int(hs, 'gaps', 'telemetry.handler'),
+    gap_ms: { p50: num(gm, 'p50', 'telemetry.handler.gap_ms'), p99: num(gm, 'p99', 'telemetry.handler.gap_ms'), max: num(gm, 'max', 'telemetry.handler.gap_ms') },
+  };
   return {
     type: 'telemetry',
     t: num(o, 't', w),
@@ -294,6 +315,7 @@ export function parseTelemetry(o: Obj): Telemetry {
     recording: bool(o, 'recording', w),
     deadman: bool(o, 'deadman', w),
     params: parseParams(o.params, 'telemetry.params'),
+    handler,
   };
 }
 
@@ -316,6 +338,8 @@ export function parseServerText(text: string): ServerText {
       return { type, id: int(o, 'id', 'ack') };
     case 'error':
       return { type, id: intOrNull(o, 'id', 'error'), message: str(o, 'message', 'error') };
+    case 'refused':
+      return { type, id: intOrNull(o, 'id', 'refused'), reason: str(o, 'reason', 'refused') };
     case 'control':
       return { type, controller_id: intOrNull(o, 'controller_id', 'control'), viewers: int(o, 'viewers', 'control') };
     default:

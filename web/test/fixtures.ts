@@ -3,7 +3,7 @@ import type { Geometry } from '../src/geometry';
 
 export function helloJson(): Record<string, unknown> {
   return {
-    type: 'hello', protocol: 1, client_id: 3, controller_id: null,
+    type: 'hello', protocol: 2, client_id: 3, controller_id: null,
     robot: {
       name: 'viper_s850', urdf: '/robot.urdf', joints: ['joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6'],
       base_link: 'base_link', tip_link: 'flange',
@@ -17,7 +17,7 @@ export function helloJson(): Record<string, unknown> {
       lambda_f_per_s: [1, 50], lambda_te_per_s: [0.5, 20], force_ceiling_N: 20,
     },
     params: { f0_N: 5, delta_f_N: 3, period_s: 2, lambda_f_per_s: 20, lambda_te_per_s: 6 },
-    handler_limits: { translation_m: 0.05, rotation_rad: 0.5 },
+    handler_limits: { translation_m: 0.05, rotation_rad: 0.5, timeout_s: 0.3 },
     telemetry_rate_hz: 30,
   };
 }
@@ -34,6 +34,7 @@ export function telemetryJson(): Record<string, unknown> {
     br_M_cp: [1, 0, 0, 0.5, 0, 1, 0, 0, 0, 0, 1, 0.2, 0, 0, 0, 1],
     controller_id: 3, viewers: 2, recording: true, deadman: false,
     params: { f0_N: 5, delta_f_N: 3, period_s: 2, lambda_f_per_s: 20, lambda_te_per_s: 6 },
+    handler: { gaps: 1500, gap_ms: { p50: 20, p99: 41, max: 63 } },
   };
 }
 

@@ -1,5 +1,5 @@
 import { describe, expect, it } from 'vitest';
-import { DEFAULT_RATES, VirtualHandler, clampHandler, padFraction, type HandlerInput } from '../src/handler';
+import { DEFAULT_RATES, HandlerStream, VirtualHandler, clampHandler, padFraction, type HandlerInput, type HandlerInputState } from '../src/handler';
 import { encodeClient } from '../src/protocol';
 
 const LIM = { translation_m: 0.05, rotation_rad: 0.5 };
@@ -121,5 +121,56 @@ describe('padFraction', () => {
     expect(padFraction(200, 100, 200, 100)).toEqual({ x: 1, z: -1 });
     expect(padFraction(150, 75, 200, 100)).toEqual({ x: 0.5, z: -0.5 });
     expect(padFraction(-50, 400, 200, 100)).toEqual({ x: -1, z: -1 });
+  });
+});
+
+describe('HandlerStream (the network worker\'s own handler timer)', () => {
+  const state = (over: Partial<HandlerInputState> = {}): HandlerInputState => ({ keys: [], pad: null, gamepadAxes: null, deadman: true, ...over });
+
+  it('integrates the latest input on its own ticks: the page need not post for the pose to move', () => {
+    const s = new HandlerStream(LIM, DEFAULT_RATES, 250);
+    s.restart(0);
+    s.setInput(state({ keys: ['d'] }), 0);
+    let m = s.tick(0);
+    for (let t = 20; t <= 200; t += 20) m = s.tick(t); // 10 ticks, no new input: 0.2 s at 0.02 m/s
+    expect(m.deadman).toBe(true);
+    expect(m.translation_m[0]).toBeCloseTo(0.2 * DEFAULT_RATES.speed_m_per_s, 12);
+  });
+
+  it('releases the dead-man once the input is older than the stale limit, keeps streaming and holds the pose', () => {
+    const s = new HandlerStream(LIM, DEFAULT_RATES, 250);
+    s.restart(0);
+    s.setInput(state({ keys: ['d'] }), 0);
+    const atStale = s.tick(240).translation_m[0];
+    expect(s.tick(240 + 5).deadman).toBe(true); // 245 ms: still believed
+    const m = s.tick(260); // 260 ms since the last input: the page stopped answering
+    expect(m.deadman).toBe(false);
+    expect(s.fresh(260)).toBe(false);
+    for (let t = 280; t < 1000; t += 20) expect(s.tick(t).translation_m[0]).toBeCloseTo(m.translation_m[0], 15);
+    expect(m.translation_m[0]).toBeGreaterThan(atStale - 1e-12); // no jump back
+    s.setInput(state({ keys: [] }), 1000); // the page answers again
+    expect(s.tick(1020).deadman).toBe(true);
+  });
+
+  it('caps a stalled timer\'s step at 0.1 s (no jump when the worker was not scheduled)', () => {
+    const s = new HandlerStream(LIM, DEFAULT_RATES, 10_000);
+    s.restart(0);
+    s.setInput(state({ keys: ['w'] }), 0);
+    s.tick(0);
+    const m = s.tick(2000); // 2 s late
+    expect(m.translation_m[1]).toBeCloseTo(0.1 * DEFAULT_RATES.speed_m_per_s, 12);
+  });
+
+  it('a dead-man released in the input stops the motion at once; release() ends the stream with the last pose', () => {
+    const s = new HandlerStream(LIM, DEFAULT_RATES, 250);
+    s.restart(0);
+    s.setInput(state({ keys: ['r'] }), 0);
+    s.tick(100);
+    s.setInput(state({ keys: ['r'], deadman: false }), 100);
+    const held = s.tick(200);
+    expect(held.deadman).toBe(false);
+    expect(s.tick(300).translation_m).toEqual(held.translation_m);
+    const last = s.release();
+    expect(last).toEqual({ type: 'handler', deadman: false, translation_m: held.translation_m, rotation_rad: held.rotation_rad });
   });
 });

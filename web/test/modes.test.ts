@@ -46,6 +46,16 @@ describe('commandAllowed', () => {
     expect(commandAllowed('start_palpation', 'palpation', true)).toBe(false);
   });
 
+  it('a lost haptic device (degraded haptic_lost, latched) refuses teleoperation and haptics; Reset clears a degraded state', () => {
+    for (const cmd of ['teleoperation', 'haptic_feedback'] as const) {
+      expect(commandAllowed(cmd, 'palpation', true, 'haptic_lost'), cmd).toBe(false);
+      expect(commandAllowed(cmd, 'palpation', true, 'haptics_faded'), cmd).toBe(true); // only the haptic loss blocks them
+    }
+    expect(commandAllowed('reset', 'palpation', true, 'haptic_lost')).toBe(true);
+    expect(commandAllowed('reset', 'palpation', true, '')).toBe(false);
+    expect(commandAllowed('start_palpation', 'palpation', true, 'haptic_lost')).toBe(false);
+  });
+
   it('labels every mode', () => {
     expect(Object.keys(MODE_LABEL).sort()).toEqual([...MODES].sort());
     expect(MODE_LABEL.safe_stop).toBe('SAFE STOP');

@@ -23,7 +23,8 @@ describe('parseServerText: hello', () => {
   it('decodes the PROTOCOL.md example field by field', () => {
     const h = parseServerText(text(helloJson())) as Hello;
     expect(h.type).toBe('hello');
-    expect(h.protocol).toBe(1);
+    expect(h.protocol).toBe(2);
+    expect(h.handler_limits.timeout_s).toBe(0.3);
     expect(h.client_id).toBe(3);
     expect(h.controller_id).toBeNull();
     expect(h.robot.joints).toHaveLength(6);
@@ -36,7 +37,7 @@ describe('parseServerText: hello', () => {
     expect(h.limits.lambda_te_per_s).toEqual([0.5, 20]);
     expect(h.limits.force_ceiling_N).toBe(20);
     expect(h.params).toEqual({ f0_N: 5, delta_f_N: 3, period_s: 2, lambda_f_per_s: 20, lambda_te_per_s: 6 });
-    expect(h.handler_limits).toEqual({ translation_m: 0.05, rotation_rad: 0.5 });
+    expect(h.handler_limits).toEqual({ translation_m: 0.05, rotation_rad: 0.5, timeout_s: 0.3 });
     expect(h.telemetry_rate_hz).toBe(30);
   });
 
@@ -48,7 +49,7 @@ describe('parseServerText: hello', () => {
   });
 
   it('rejects another protocol version', () => {
-    rejects(text({ ...helloJson(), protocol: 2 }), /protocol 1, the server 2/);
+    rejects(text({ ...helloJson(), protocol: 1 }), /protocol 2, the server 1/);
   });
 
   const broken: Array<[string, (o: Record<string, any>) => void, RegExp]> = [
@@ -97,6 +98,7 @@ describe('parseServerText: telemetry', () => {
     expect(t.recording).toBe(true);
     expect(t.deadman).toBe(false);
     expect(t.params.period_s).toBe(2);
+    expect(t.handler).toEqual({ gaps: 1500, gap_ms: { p50: 20, p99: 41, max: 63 } });
   });
 
   it('accepts every mode of PROTOCOL.md, a null roi and null optional numbers', () => {
@@ -125,6 +127,8 @@ describe('parseServerText: telemetry', () => {
     ['fractional frame_id', (o) => (o.frame_id = 1.5), /telemetry\.frame_id/],
     ['fault as null', (o) => (o.fault = null), /telemetry\.fault: expected a string/],
     ['missing params', (o) => delete o.params, /telemetry\.params: expected an object/],
+    ['missing handler statistics', (o) => delete o.handler, /telemetry\.handler: expected an object/],
+    ['a handler p99 as a string', (o) => (o.handler.gap_ms.p99 = '41'), /telemetry\.handler\.gap_ms\.p99: expected a finite number/],
   ];
   it.each(broken)('rejects telemetry with %s', (_name, mutate, re) => {
     const o = telemetryJson() as Record<string, any>;
@@ -138,8 +142,11 @@ describe('parseServerText: telemetry', () => {
 });
 
 describe('parseServerText: replies and framing of text messages', () => {
-  it('decodes ack, error and control', () => {
+  it('decodes ack, error, refused and control', () => {
     expect(parseServerText('{"type":"ack","id":7}')).toEqual({ type: 'ack', id: 7 });
+    expect(parseServerText('{"type":"refused","id":9,"reason":"the probe is not in contact with the tissue"}')).toEqual({
+      type: 'refused', id: 9, reason: 'the probe is not in contact with the tissue',
+    });
     expect(parseServerText('{"type":"error","id":7,"message":"f0_N outside [1, 10]"}')).toEqual({ type: 'error', id: 7, message: 'f0_N outside [1, 10]' });
     expect(parseServerText('{"type":"error","id":null,"message":"not JSON"}')).toEqual({ type: 'error', id: null, message: 'not JSON' });
     expect(parseServerText('{"type":"error","message":"no id"}')).toEqual({ type: 'error', id: null, message: 'no id' });
@@ -152,6 +159,7 @@ describe('parseServerText: replies and framing of text messages', () => {
     rejects('{"type":"ack","id":1.5}', /ack\.id: expected an integer/);
     rejects('{"type":"ack","id":"7"}', /ack\.id/);
     rejects('{"type":"error","id":7}', /error\.message: expected a string/);
+    rejects('{"type":"refused","id":7,"message":"x"}', /refused\.reason: expected a string/);
     rejects('{"type":"control","controller_id":3}', /control\.viewers/);
   });
 
