@@ -17,15 +17,11 @@ option(PALPA_WEB_TESTS "Register the web console's tests (needs npm and web/node
 find_program(PALPA_NPM npm)
 if(PALPA_WEB_TESTS AND PALPA_NPM AND EXISTS ${PROJECT_SOURCE_DIR}/web/node_modules)
   add_test(NAME web.unit COMMAND ${PALPA_NPM} test --silent WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
-  # Alone (RUN_SERIAL): it runs in real time, and a browser on a 2-core
-  # machine busy with other tests misses its 50 Hz handler stream. For the
-  # same reason the image is 39 mm deep (2048 samples, RF synthesis 2.5x
-  # cheaper) and the overrun limit is raised: the test checks the console,
-  # not the machine's real-time capability (SafeStop on overruns and the
-  # haptic watchdog have their own tests).
+  # At the defaults a user gets (no --set): the page open for 60 s, then the
+  # whole flow (about 2.5 min in all). Alone (RUN_SERIAL): it runs in real
+  # time with the browser on the same cores, as a user runs it.
   add_test(NAME web.e2e
     COMMAND ${PALPA_NPM} run --silent e2e -- --palpa $<TARGET_FILE:palpa> --shots ${PROJECT_BINARY_DIR}/e2e-shots
-      -- --set supervisor.max_consecutive_overruns=100000 --set probe.samples=2048
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
   set_tests_properties(web.e2e PROPERTIES RUN_SERIAL TRUE TIMEOUT 400)
 elseif(PALPA_WEB_TESTS)

@@ -78,6 +78,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     std::string bind = "127.0.0.1";
     unsigned short port = 8080;
     std::string web_root;
+    double handler_timeout_s = runtime::ConsoleOptions::kDefaultHandlerTimeout_s;
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -100,6 +101,12 @@ void add_sim(CLI::App& app, CommandList& commands) {
   sub->add_option("--bind", opt->bind, "Console address (default 127.0.0.1, loopback only)");
   sub->add_option("--port", opt->port, "Console port (default 8080; 0 = any free port)");
   sub->add_option("--web-root", opt->web_root, "The built console (default web/dist)");
+  sub->add_option("--handler-timeout", opt->handler_timeout_s,
+                  fmt::format("With --ui: the haptic watchdog's timeout for the console's virtual handler, s "
+                              "(default {}; a real device's is supervisor.haptic_timeout_s)",
+                              runtime::ConsoleOptions::kDefaultHandlerTimeout_s))
+      ->check(CLI::Range(runtime::ConsoleOptions::kMinHandlerTimeout_s,
+                         runtime::ConsoleOptions::kMaxHandlerTimeout_s));
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -124,6 +131,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
       runtime::ConsoleOptions c;
       c.bind = opt->bind;
       c.port = opt->port;
+      c.handler_timeout_s = opt->handler_timeout_s;
       c.web_root = opt->web_root.empty() ? default_web_root() : std::filesystem::path(opt->web_root);
       if (!std::filesystem::exists(c.web_root / "index.html")) {
         throw std::runtime_error("--ui: the console is not built (no " +

@@ -47,6 +47,7 @@ struct Fixture {
     o.hello_json = R"({"probe":{"lines":128}})";
     o.telemetry_rate_hz = 200.0;
     o.image_rate_hz = 200.0;
+    o.limits.handler_timeout_s = 0.25;
     server = std::make_unique<console::Server>(o, bridge);
     server->start();
   }
@@ -151,7 +152,9 @@ TEST(ConsoleServer, OnlyTheControllerCommandsAndStopWorksFromAnyone) {
   Fixture f;
   Client a(f.server->port());
   const json hello = a.of_type("hello");
-  EXPECT_EQ(hello["protocol"], 1);
+  EXPECT_EQ(hello["protocol"], 2);
+  EXPECT_DOUBLE_EQ(hello["handler_limits"]["timeout_s"].get<double>(), 0.25); // from ServerOptions::limits
+  EXPECT_DOUBLE_EQ(hello["handler_limits"]["translation_m"].get<double>(), 0.05);
   EXPECT_EQ(hello["probe"]["lines"], 128);
   EXPECT_TRUE(hello["controller_id"].is_null());
   const int id_a = hello["client_id"];
@@ -194,9 +197,11 @@ TEST(ConsoleServer, OnlyTheControllerCommandsAndStopWorksFromAnyone) {
   r.ok = false;
   std::snprintf(r.message.data(), r.message.size(), "%s", "the probe is not in contact with the tissue");
   f.bridge.reply(r);
-  e = a.of_type("error");
+  // The session's refusal is a `refused` reply with the mode machine's reason (not an `error`).
+  e = a.until([](const json& j) { return j["type"] == "refused" || j["type"] == "error"; });
+  EXPECT_EQ(e["type"], "refused");
   EXPECT_EQ(e["id"], 7);
-  EXPECT_EQ(e["message"], "the probe is not in contact with the tissue");
+  EXPECT_EQ(e["reason"], "the probe is not in contact with the tissue");
   r.ok = true;
   r.id = 8;
   f.bridge.reply(r);
@@ -221,6 +226,73 @@ TEST(ConsoleServer, OnlyTheControllerCommandsAndStopWorksFromAnyone) {
   EXPECT_EQ(seq, seq0 + 1);
   EXPECT_GE(at, sent); // stamped on arrival
   EXPECT_DOUBLE_EQ(h.translation_m[0], 0.01);
+}
+
+// The handler gaps as the bridge records them, against gaps made on purpose
+// (sleeps, so each gap is at least its sleep), quantiles against their
+// definition on a known histogram, and the reset when control changes hands.
+TEST(ConsoleServer, TheHandlerStreamsGapsAreMeasuredPerController) {
+  console::HandlerGaps g;
+  EXPECT_EQ(g.quantile_s(0.99), 0.0);
+  for (int i = 0; i < 98; ++i) {
+    g.add(0.0205); // bin 20 ms: [20, 21) ms
+  }
+  g.add(0.0607);
+  g.add(3.5); // beyond the histogram: the last bin, max exact
+  g.add(-1.0); // not a gap
+  EXPECT_EQ(g.count, 100u);
+  EXPECT_DOUBLE_EQ(g.quantile_s(0.5), 0.021);  // upper edge of the 20 ms bin
+  EXPECT_DOUBLE_EQ(g.quantile_s(0.9), 0.021);  // the 90th of 100
+  EXPECT_DOUBLE_EQ(g.quantile_s(0.99), 0.061); // the 99th
+  EXPECT_DOUBLE_EQ(g.quantile_s(1.0), 3.5);
+  EXPECT_DOUBLE_EQ(g.max_s, 3.5);
+
+  Fixture f;
+  Client a(f.server->port());
+  (void)a.of_type("hello");
+  a.send(R"({"type":"take_control","id":1})");
+  (void)a.of_type("ack");
+  const std::string msg = R"({"type":"handler","deadman":false,"translation_m":[0,0,0],"rotation_rad":[0,0,0]})";
+  const auto arrived = [&](std::uint64_t n) {
+    console::HandlerGaps h;
+    for (int i = 0; i < 400; ++i) {
+      f.bridge.handler_gaps(h);
+      if (h.count >= n) {
+        return h;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    ADD_FAILURE() << "handler gaps: " << h.count << " of " << n;
+    return h;
+  };
+  a.send(msg);
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  a.send(msg);
+  std::this_thread::sleep_for(std::chrono::milliseconds(80));
+  a.send(msg);
+  const console::HandlerGaps h = arrived(2);
+  EXPECT_EQ(h.count, 2u); // three messages, two gaps
+  // (Arrival times on a loaded machine bound no single gap from below: the
+  // values are checked above; here that the stream's gaps reach telemetry.)
+  EXPECT_GT(h.max_s, 0.0);
+  console::TelemetrySnapshot s;
+  f.bridge.publish(s);
+  const json t = a.of_type("telemetry");
+  EXPECT_EQ(t["handler"]["gaps"], 2);
+  EXPECT_DOUBLE_EQ(t["handler"]["gap_ms"]["max"].get<double>(), 1e3 * h.max_s);
+  EXPECT_DOUBLE_EQ(t["handler"]["gap_ms"]["p99"].get<double>(), 1e3 * h.quantile_s(0.99));
+  EXPECT_DOUBLE_EQ(t["handler"]["gap_ms"]["p50"].get<double>(), 1e3 * h.quantile_s(0.5));
+  // Another client takes control: its stream starts afresh.
+  Client b(f.server->port());
+  (void)b.of_type("hello");
+  b.send(R"({"type":"take_control","id":2})");
+  (void)b.of_type("ack");
+  console::HandlerGaps after;
+  f.bridge.handler_gaps(after);
+  EXPECT_EQ(after.count, 0u);
+  b.send(msg);
+  b.send(msg);
+  EXPECT_EQ(arrived(1).count, 1u);
 }
 
 TEST(ConsoleServer, TelemetryAndTheNewestImagesReachEveryViewer) {

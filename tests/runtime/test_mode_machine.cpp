@@ -1,5 +1,7 @@
 // Every transition of the mode machine, allowed and refused, the actions
 // on entry, debouncing, and the log.
+#include <string>
+
 #include <gtest/gtest.h>
 
 #include "palpa/runtime/mode_machine.hpp"
@@ -84,6 +86,42 @@ TEST(ModeMachine, TransitionTable) {
     EXPECT_EQ(last.to, row.to);
     EXPECT_EQ(last.refusal, row.refusal);
   }
+}
+
+// A lost haptic device (the supervisor's haptic_lost, latched until reset):
+// teleoperation and haptic feedback are refused with a reason that says so,
+// before contact is looked at; nothing else depends on it.
+TEST(ModeMachine, ALostHapticDeviceRefusesTeleoperationAndHaptics) {
+  const ModeConditions lost{true, false};
+  for (const Mode from : {Mode::palpation, Mode::teleoperation, Mode::haptic_feedback}) {
+    for (const ModeEvent e : {ModeEvent::button_teleoperation, ModeEvent::button_haptic}) {
+      const bool same = (from == Mode::teleoperation && e == ModeEvent::button_teleoperation) ||
+                        (from == Mode::haptic_feedback && e == ModeEvent::button_haptic);
+      ModeMachine mm = in_mode(from);
+      const auto r = mm.request(1.0, e, lost);
+      EXPECT_FALSE(r.accepted);
+      EXPECT_EQ(r.refusal, same ? Refusal::already_in_mode : Refusal::haptic_lost) << to_string(from);
+      EXPECT_EQ(mm.mode(), from);
+      EXPECT_EQ(mm.record(mm.log_size() - 1).refusal, r.refusal);
+      // Without contact as well: the device's loss is the reason given.
+      if (!same) {
+        EXPECT_EQ(mm.request(1.1, e, ModeConditions{false, false}).refusal, Refusal::haptic_lost);
+      }
+    }
+  }
+  EXPECT_NE(std::string(to_string(Refusal::haptic_lost)).find("Reset"), std::string::npos);
+  // Idle and SafeStop keep their own reasons; stop, start and reset ignore the device.
+  EXPECT_EQ(in_mode(Mode::idle).request(1.0, ModeEvent::button_haptic, lost).refusal, Refusal::not_palpating);
+  EXPECT_EQ(in_mode(Mode::safe_stop).request(1.0, ModeEvent::button_teleoperation, lost).refusal,
+            Refusal::in_safe_stop);
+  EXPECT_TRUE(in_mode(Mode::idle).request(1.0, ModeEvent::start_palpation, lost).accepted);
+  EXPECT_TRUE(in_mode(Mode::palpation).request(1.0, ModeEvent::stop, lost).accepted);
+  EXPECT_TRUE(in_mode(Mode::safe_stop).request(1.0, ModeEvent::reset, lost).accepted);
+  // Available again (the operator's reset cleared the latch): accepted.
+  ModeMachine mm = in_mode(Mode::palpation);
+  EXPECT_FALSE(mm.request(1.0, ModeEvent::button_haptic, lost).accepted);
+  EXPECT_TRUE(mm.request(1.2, ModeEvent::button_haptic, ModeConditions{true, true}).accepted);
+  EXPECT_EQ(mm.mode(), Mode::haptic_feedback);
 }
 
 TEST(ModeMachine, EntryActions) {

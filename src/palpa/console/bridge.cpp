@@ -1,6 +1,7 @@
 #include "palpa/console/bridge.hpp"
 
 #include <algorithm>
+#include <cmath>
 
 namespace palpa::console {
 
@@ -15,6 +16,33 @@ void size_images(ImageSet& s, int fw, int fh, int mw, int mh) {
   s.strain_map.assign(static_cast<std::size_t>(mw) * static_cast<std::size_t>(mh), 255);
 }
 } // namespace
+
+void HandlerGaps::add(double gap_s) noexcept {
+  if (!(gap_s >= 0.0)) {
+    return; // a clock that went backwards (or NaN): not a gap
+  }
+  const double ms = std::floor(gap_s * 1000.0);
+  const std::size_t bin = ms >= static_cast<double>(kBins - 1) ? kBins - 1 : static_cast<std::size_t>(ms);
+  ++bins[bin];
+  ++count;
+  max_s = std::max(max_s, gap_s);
+}
+
+double HandlerGaps::quantile_s(double q) const noexcept {
+  if (count == 0) {
+    return 0.0;
+  }
+  // The smallest bin whose cumulative count reaches ceil(q·count) (at least 1).
+  const double want = std::max(1.0, std::ceil(std::clamp(q, 0.0, 1.0) * static_cast<double>(count)));
+  std::uint64_t seen = 0;
+  for (std::size_t i = 0; i < kBins; ++i) {
+    seen += bins[i];
+    if (static_cast<double>(seen) >= want) {
+      return i + 1 == kBins ? max_s : std::min(max_s, static_cast<double>(i + 1) * 1e-3);
+    }
+  }
+  return max_s;
+}
 
 Bridge::Bridge(int fan_width, int fan_height, int map_width, int map_height) {
   size_images(front_, fan_width, fan_height, map_width, map_height);
@@ -47,9 +75,13 @@ void Bridge::set_handler(const HandlerInput& h) {
   handler_ = h;
   const auto now = std::chrono::steady_clock::now();
   if (handler_seq_ > 0) {
-    handler_max_gap_s_ =
-        std::max(handler_max_gap_s_, std::chrono::duration<double>(now - handler_received_).count());
+    const double gap = std::chrono::duration<double>(now - handler_received_).count();
+    handler_max_gap_s_ = std::max(handler_max_gap_s_, gap);
+    if (gaps_started_) {
+      gaps_.add(gap);
+    }
   }
+  gaps_started_ = true;
   ++handler_seq_;
   handler_received_ = now;
 }
@@ -78,6 +110,17 @@ void Bridge::handler_stats(std::uint64_t& count, double& max_gap_s) {
   const std::lock_guard lock(m_handler_);
   count = handler_seq_;
   max_gap_s = handler_max_gap_s_;
+}
+
+void Bridge::handler_gaps(HandlerGaps& out) {
+  const std::lock_guard lock(m_handler_);
+  out = gaps_;
+}
+
+void Bridge::reset_handler_gaps() {
+  const std::lock_guard lock(m_handler_);
+  gaps_ = HandlerGaps{};
+  gaps_started_ = false;
 }
 
 bool Bridge::telemetry(TelemetrySnapshot& out, std::uint64_t& seq) {

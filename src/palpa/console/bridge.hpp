@@ -58,6 +58,22 @@ struct ImageSet {
   std::vector<std::uint8_t> bmode_fan, strain_fan, strain_map;
 };
 
+/// Inter-arrival times of the controller's handler stream as the server
+/// receives it (the arrivals the session's haptic watchdog judges): a 1 ms
+/// histogram, fixed size. Quantiles are the upper edge of their bin (an
+/// over-estimate by at most 1 ms); gaps of kBins ms or more share the last bin
+/// (max_s stays exact).
+struct HandlerGaps {
+  static constexpr std::size_t kBins = 2000; ///< 1 ms each
+  std::array<std::uint32_t, kBins> bins{};
+  std::uint64_t count = 0; ///< gaps recorded (messages − 1 since the reset)
+  double max_s = 0.0;
+
+  void add(double gap_s) noexcept;
+  /// The q-quantile (0 ≤ q ≤ 1) of the gaps, s; 0 with no gap.
+  [[nodiscard]] double quantile_s(double q) const noexcept;
+};
+
 struct Command {
   int client_id = 0;
   ClientMessage message{};
@@ -83,6 +99,10 @@ public:
   void set_handler(const HandlerInput& h);
   /// Handler messages so far and the longest gap between two, s.
   void handler_stats(std::uint64_t& count, double& max_gap_s);
+  /// The gaps since the last reset_handler_gaps() (the server resets them
+  /// when control changes hands: a new controller's stream starts afresh).
+  void handler_gaps(HandlerGaps& out);
+  void reset_handler_gaps();
   bool telemetry(TelemetrySnapshot& out, std::uint64_t& seq);
   /// Copies the images if newer than `last_seq`.
   bool images(ImageSet& out, std::uint64_t last_seq);
@@ -110,6 +130,8 @@ private:
   std::uint64_t handler_seq_ = 0;
   std::chrono::steady_clock::time_point handler_received_{};
   double handler_max_gap_s_ = 0.0;
+  HandlerGaps gaps_{};
+  bool gaps_started_ = false; ///< a message arrived since the reset
   TelemetrySnapshot tel_{};
   std::uint64_t tel_seq_ = 0;
   ImageSet front_, back_;

@@ -225,6 +225,12 @@ std::string encode_error(std::optional<long> id, std::string_view message) {
   return j.dump();
 }
 
+std::string encode_refused(std::optional<long> id, std::string_view reason) {
+  json j{{"type", "refused"}, {"reason", std::string(reason)}};
+  j["id"] = id ? json(*id) : json(nullptr);
+  return j.dump();
+}
+
 std::string encode_control(std::optional<int> controller_id, int viewers) {
   json j{{"type", "control"}, {"viewers", viewers}};
   j["controller_id"] = controller_id ? json(*controller_id) : json(nullptr);

@@ -1,6 +1,6 @@
 #pragma once
 /// @file
-/// The console's message protocol (web/PROTOCOL.md, version 1): parsing and
+/// The console's message protocol (web/PROTOCOL.md, version 2): parsing and
 /// validation of client messages, encoding of server messages. Pure: no I/O,
 /// no threads; a bad message throws ProtocolError naming the field, the value
 /// and what is expected (the server replies with it and changes nothing).
@@ -17,7 +17,9 @@
 
 namespace palpa::console {
 
-inline constexpr int kProtocolVersion = 1;
+/// 2: `refused` replies (the session's refusals, apart from `error`), the
+/// handler stream's gap statistics in telemetry, `handler_limits.timeout_s`.
+inline constexpr int kProtocolVersion = 2;
 
 class ProtocolError : public std::runtime_error {
 public:
@@ -46,6 +48,9 @@ struct ProtocolLimits {
   std::array<Range, kParamCount> params{{{1.0, 10.0}, {0.0, 6.0}, {0.5, 10.0}, {1.0, 50.0}, {0.5, 20.0}}};
   double handler_translation_m = 0.05; ///< per component
   double handler_rotation_rad = 0.5;   ///< norm of θu
+  /// The session's haptic watchdog for the virtual handler, s (sent in hello
+  /// as handler_limits.timeout_s; the session sets it from its console options).
+  double handler_timeout_s = 0.1;
   int lines = 128;                     ///< RF frame: ROI u in [0, lines − 1]
   int samples = 5120;                  ///< ROI v in [0, samples − 1]
 };
@@ -79,9 +84,13 @@ struct ClientMessage {
 /// when it had a valid one).
 [[nodiscard]] ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& limits);
 
-/// `{"type":"ack","id":N}` and `{"type":"error","id":N|null,"message":...}`.
+/// `{"type":"ack","id":N}`, `{"type":"error","id":N|null,"message":...}`
+/// (the message was wrong or not this client's to send) and
+/// `{"type":"refused","id":N|null,"reason":...}` (a valid request the
+/// session refused in its current state: the mode machine's reason).
 [[nodiscard]] std::string encode_ack(long id);
 [[nodiscard]] std::string encode_error(std::optional<long> id, std::string_view message);
+[[nodiscard]] std::string encode_refused(std::optional<long> id, std::string_view reason);
 [[nodiscard]] std::string encode_control(std::optional<int> controller_id, int viewers);
 
 /// A binary image message: 4-byte little-endian header length, the JSON

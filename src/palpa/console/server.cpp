@@ -66,7 +66,8 @@ std::string content_type(const std::filesystem::path& p) {
   return "application/octet-stream";
 }
 
-std::string encode_telemetry(const TelemetrySnapshot& s, std::optional<int> controller, int viewers) {
+std::string encode_telemetry(const TelemetrySnapshot& s, std::optional<int> controller, int viewers,
+                             const HandlerGaps& gaps) {
   using nlohmann::json;
   json j{{"type", "telemetry"},
          {"t", s.t_s},
@@ -104,6 +105,11 @@ std::string encode_telemetry(const TelemetrySnapshot& s, std::optional<int> cont
     p[to_string(static_cast<Param>(i))] = s.params[i];
   }
   j["params"] = p;
+  j["handler"] = {{"gaps", gaps.count},
+                  {"gap_ms",
+                   {{"p50", 1e3 * gaps.quantile_s(0.5)},
+                    {"p99", 1e3 * gaps.quantile_s(0.99)},
+                    {"max", 1e3 * gaps.max_s}}}};
   return j.dump();
 }
 
@@ -145,6 +151,7 @@ struct Server::Impl {
   std::atomic<std::uint64_t> n_images{0}, n_telemetry{0};
   std::uint64_t tel_seq = 0, img_seq = 0;
   ImageSet img;
+  HandlerGaps gaps; ///< a copy of the bridge's, for telemetry
   std::chrono::steady_clock::time_point last_images{};
 };
 
@@ -350,6 +357,9 @@ void Server::Impl::add(const std::shared_ptr<WsSession>& s) {
   hello["type"] = "hello";
   hello["protocol"] = kProtocolVersion;
   hello["client_id"] = s->id();
+  hello["handler_limits"] = {{"translation_m", opt.limits.handler_translation_m},
+                             {"rotation_rad", opt.limits.handler_rotation_rad},
+                             {"timeout_s", opt.limits.handler_timeout_s}};
   hello["controller_id"] = controller ? nlohmann::json(*controller) : nlohmann::json(nullptr);
   s->send_reply(hello.dump());
   broadcast_control();
@@ -360,6 +370,7 @@ void Server::Impl::remove(int id) {
   n_viewers.store(static_cast<int>(sessions.size()));
   if (controller == id) {
     controller.reset();
+    bridge.reset_handler_gaps();
   }
   broadcast_control();
 }
@@ -383,6 +394,9 @@ void Server::Impl::handle(WsSession& s, const std::string& text) {
   }
   using T = ClientMessage::Type;
   if (m.type == T::take_control) {
+    if (controller != s.id()) {
+      bridge.reset_handler_gaps(); // the new controller's stream starts afresh
+    }
     controller = s.id();
     if (m.id) {
       s.send_reply(encode_ack(*m.id));
@@ -400,6 +414,7 @@ void Server::Impl::handle(WsSession& s, const std::string& text) {
   }
   if (m.type == T::release_control) {
     controller.reset();
+    bridge.reset_handler_gaps();
     if (m.id) {
       s.send_reply(encode_ack(*m.id));
     }
@@ -430,8 +445,9 @@ void Server::Impl::poll() {
   std::uint64_t seq = 0;
   if (bridge.telemetry(t, seq) && seq != tel_seq) {
     tel_seq = seq;
+    bridge.handler_gaps(gaps);
     const auto msg = std::make_shared<const std::string>(
-        encode_telemetry(t, controller, static_cast<int>(sessions.size())));
+        encode_telemetry(t, controller, static_cast<int>(sessions.size()), gaps));
     for (auto& [id, w] : sessions) {
       if (auto s = w.lock()) {
         s->set_telemetry(msg);
@@ -475,7 +491,7 @@ void Server::Impl::poll() {
           s->send_reply(encode_ack(*r.id));
         }
       } else {
-        s->send_reply(encode_error(r.id, r.message.data()));
+        s->send_reply(encode_refused(r.id, r.message.data())); // the session's refusals (PROTOCOL.md)
       }
     }
   }

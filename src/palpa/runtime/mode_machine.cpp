@@ -24,6 +24,8 @@ const char* to_string(Refusal r) noexcept {
   case Refusal::in_safe_stop: return "in safe stop: only an operator reset leaves it";
   case Refusal::not_in_safe_stop: return "reset is only accepted in safe stop";
   case Refusal::haptic_not_in_use: return "the haptic device is not in use";
+  case Refusal::haptic_lost:
+    return "the haptic device was lost (its stream fell silent): Reset clears the degraded state";
   }
   return "unknown";
 }
@@ -50,7 +52,7 @@ const ModeRecord& ModeMachine::record(std::size_t i) const noexcept {
   return log_[(first + i) % kLogCapacity];
 }
 
-ModeResult ModeMachine::request(double t_s, ModeEvent e, bool in_contact) noexcept {
+ModeResult ModeMachine::request(double t_s, ModeEvent e, const ModeConditions& c) noexcept {
   ModeResult r;
   const Mode from = mode_;
   Mode to = from;
@@ -103,7 +105,9 @@ ModeResult ModeMachine::request(double t_s, ModeEvent e, bool in_contact) noexce
       refusal = Refusal::not_palpating;
     } else if (from == target) {
       refusal = Refusal::already_in_mode;
-    } else if (!in_contact) {
+    } else if (!c.haptic_available) {
+      refusal = Refusal::haptic_lost;
+    } else if (!c.in_contact) {
       refusal = Refusal::no_contact;
     } else {
       to = target;

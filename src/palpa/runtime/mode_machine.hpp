@@ -9,9 +9,12 @@
 ///   any ──stop or fault──▶ SafeStop ──operator reset──▶ Idle
 ///   Teleoperation, HapticFeedback ──haptic lost──▶ Palpation (holding F0)
 ///
-/// Teleoperation and HapticFeedback need contact (the caller says whether
-/// the probe is in contact); a request that is not allowed is refused with a
-/// reason and changes nothing. Every accepted transition and every refusal
+/// Teleoperation and HapticFeedback need contact and a haptic device that is
+/// not lost (the caller says both: ModeConditions; the supervisor's
+/// haptic_lost is latched until the operator's reset, and while it is the
+/// teleoperation term is cut, so entering either mode would be undone in the
+/// same tick); a request that is not allowed is refused with a reason and
+/// changes nothing. Every accepted transition and every refusal
 /// is logged with its time and cause in a fixed-capacity ring (no
 /// allocation). The machine only decides: the returned `actions` tell the
 /// runtime what to do on entry (record b_M_h0 and br_M_cp0 for Eq. 3-4,
@@ -45,6 +48,7 @@ enum class Refusal : std::uint8_t {
   in_safe_stop,      ///< only an operator reset leaves SafeStop
   not_in_safe_stop,  ///< reset outside SafeStop
   haptic_not_in_use, ///< haptic_lost outside teleoperation and haptic feedback
+  haptic_lost,       ///< teleoperation or haptics requested while the haptic device is lost
 };
 [[nodiscard]] const char* to_string(Refusal r) noexcept;
 
@@ -74,6 +78,12 @@ struct ModeResult {
   ModeActions actions{};
 };
 
+/// What a request depends on besides the mode.
+struct ModeConditions {
+  bool in_contact = false;      ///< the probe touches the tissue
+  bool haptic_available = true; ///< the haptic device is not lost (no latched haptic_lost)
+};
+
 struct ModeMachineParams {
   double debounce_s = 0.02;
 };
@@ -86,8 +96,13 @@ public:
 
   [[nodiscard]] Mode mode() const noexcept { return mode_; }
 
-  /// A request at time t; `in_contact` says whether the probe touches the tissue.
-  ModeResult request(double t_s, ModeEvent e, bool in_contact) noexcept;
+  /// A request at time t under the given conditions.
+  ModeResult request(double t_s, ModeEvent e, const ModeConditions& c) noexcept;
+  /// A request at time t; `in_contact` says whether the probe touches the
+  /// tissue (the haptic device counts as available).
+  ModeResult request(double t_s, ModeEvent e, bool in_contact) noexcept {
+    return request(t_s, e, ModeConditions{in_contact, true});
+  }
 
   /// Raw button levels sampled at t; a debounced rising edge becomes a
   /// request (button 1 first if both rise together). Returns the result of

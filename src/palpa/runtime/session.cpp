@@ -144,6 +144,7 @@ private:
 /// browser as it would a silent device.
 class ConsoleHandler final : public hw::HapticDevice {
 public:
+  explicit ConsoleHandler(double timeout_s) noexcept : timeout_s_(timeout_s) {}
   void configure() override {}
   void activate() override {}
   void deactivate() override {}
@@ -163,7 +164,7 @@ public:
     out.t_s = stamp_s_;
     out.b_M_h = b_M_h_;
     out.button[0] = out.button[1] = false;
-    return now_s - stamp_s_ > 0.1 ? hw::Status::stale : hw::Status::ok;
+    return now_s - stamp_s_ > timeout_s_ ? hw::Status::stale : hw::Status::ok;
   }
   /// The rendered force has no device to go to: the console shows it from telemetry.
   [[nodiscard]] hw::Status write_force(double /*now_s*/, double /*fz_N*/) noexcept override {
@@ -172,6 +173,7 @@ public:
   [[nodiscard]] bool deadman() const noexcept { return deadman_; }
 
 private:
+  double timeout_s_;
   double stamp_s_ = -1e9;
   bool deadman_ = false;
   Matrix4 b_M_h_ = ScriptedOperator::b_M_h_rest();
@@ -345,7 +347,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   sensor.activate();
   haptic.activate();
   scanner.activate();
-  ConsoleHandler console_handler;
+  ConsoleHandler console_handler(ui ? opt.console->handler_timeout_s : cfg.supervisor.haptic_timeout_s);
   hw::HapticDevice& haptic_dev = ui ? static_cast<hw::HapticDevice&>(console_handler) : haptic;
 
   sim::ContactSolver solver(world.probe, world.fem);
@@ -373,6 +375,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     sp.surface_normal_br = Vector3(0.0, 0.0, -1.0);
   }
   sp.contact_force_N = cfg.contact_threshold_N;
+  if (ui) {
+    sp.haptic_timeout_s = opt.console->handler_timeout_s; // the virtual handler's watchdog (ConsoleOptions)
+  }
   Supervisor supervisor(sp);
   ModeMachine modes;
 
@@ -488,6 +493,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     so.controller = cfg.controller;
     so.limits.lines = frame_tpl.lines;
     so.limits.samples = frame_tpl.samples;
+    so.limits.handler_timeout_s = sp.haptic_timeout_s;
     nlohmann::json hello;
     std::vector<std::string> joints;
     for (const auto& l : kin->limits()) {
@@ -998,11 +1004,12 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
         const auto& m = cmd.message;
         using T = console::ClientMessage::Type;
         using C = console::CommandName;
+        const ModeConditions when{in_contact, !supervisor.last().haptic_lost};
         if (m.type == T::command) {
           switch (m.command) {
           case C::start_palpation: mr = modes.request(t, ModeEvent::start_palpation, in_contact); break;
-          case C::teleoperation: mr = modes.request(t, ModeEvent::button_teleoperation, in_contact); break;
-          case C::haptic_feedback: mr = modes.request(t, ModeEvent::button_haptic, in_contact); break;
+          case C::teleoperation: mr = modes.request(t, ModeEvent::button_teleoperation, when); break;
+          case C::haptic_feedback: mr = modes.request(t, ModeEvent::button_haptic, when); break;
           case C::stop: stop_requested = true; break;
           case C::reset:
             if (!operator_reset()) {

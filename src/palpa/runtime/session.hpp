@@ -57,6 +57,14 @@ struct ConsoleOptions {
   unsigned short port = 8080;        ///< 0: any free port
   std::filesystem::path web_root;    ///< the built front-end (web/dist)
   double default_duration_s = 600.0; ///< without --duration, the session ends after this
+  /// The haptic watchdog's timeout for the console's virtual handler, s
+  /// (`--handler-timeout`, replaces supervisor.haptic_timeout_s, which is for
+  /// a real 1 kHz device): a browser on a loaded machine is not a 1 kHz
+  /// device. README "Console" says why this stays safe.
+  double handler_timeout_s = kDefaultHandlerTimeout_s;
+  static constexpr double kDefaultHandlerTimeout_s = 0.1;
+  static constexpr double kMinHandlerTimeout_s = 0.02; ///< one handler period (50 Hz)
+  static constexpr double kMaxHandlerTimeout_s = 1.0;
 };
 
 struct SessionOptions {
