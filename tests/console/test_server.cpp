@@ -238,7 +238,7 @@ TEST(ConsoleServer, TheHandlerStreamsGapsAreMeasuredPerController) {
     g.add(0.0205); // bin 20 ms: [20, 21) ms
   }
   g.add(0.0607);
-  g.add(3.5); // beyond the histogram: the last bin, max exact
+  g.add(3.5);  // beyond the histogram: the last bin, max exact
   g.add(-1.0); // not a gap
   EXPECT_EQ(g.count, 100u);
   EXPECT_DOUBLE_EQ(g.quantile_s(0.5), 0.021);  // upper edge of the 20 ms bin
@@ -252,7 +252,8 @@ TEST(ConsoleServer, TheHandlerStreamsGapsAreMeasuredPerController) {
   (void)a.of_type("hello");
   a.send(R"({"type":"take_control","id":1})");
   (void)a.of_type("ack");
-  const std::string msg = R"({"type":"handler","deadman":false,"translation_m":[0,0,0],"rotation_rad":[0,0,0]})";
+  const std::string msg =
+      R"({"type":"handler","deadman":false,"translation_m":[0,0,0],"rotation_rad":[0,0,0]})";
   const auto arrived = [&](std::uint64_t n) {
     console::HandlerGaps h;
     for (int i = 0; i < 400; ++i) {

@@ -183,10 +183,15 @@ async function main() {
   viewer.on('error', () => {});
   await waitFor(() => hello && tel, 'hello and telemetry on the viewer socket');
   ok(`viewer ${hello.client_id} sees telemetry (mode ${tel.mode}), protocol ${hello.protocol}, handler timeout ${(1000 * hello.handler_limits.timeout_s).toFixed(0)} ms`);
-  // From here to the Stop: never a SafeStop, never a degraded state (nothing in this flow causes either).
-  const unwatchSafety = useMock ? () => {} : watch('no SafeStop and no degraded state before Stop', (t) =>
-    t.mode === 'safe_stop' ? `SafeStop, fault "${t.fault}"${t.fault === 'overrun' ? ' (missed control periods: the supervisor\'s overrun policy at idle)' : ''}`
-      : t.degraded ? `degraded "${t.degraded}"${t.degraded === 'haptic_lost' ? ' (the handler stream fell silent for longer than the watchdog)' : ''}` : null);
+  // From here to the Stop: never a SafeStop, never haptic_lost (nothing in this flow causes either).
+  // haptics_faded (no new elastogram within supervisor.rf_timeout_s in haptic feedback: the
+  // simulated RF is late) has a cause and keeps the mode: counted and reported, not a failure.
+  let fadedSeen = 0;
+  const unwatchSafety = useMock ? () => {} : watch('no SafeStop and no haptic_lost before Stop', (t) => {
+    if (t.degraded === 'haptics_faded') fadedSeen++;
+    return t.mode === 'safe_stop' ? `SafeStop, fault "${t.fault}"${t.fault === 'overrun' ? ' (missed control periods: the supervisor\'s overrun policy at idle)' : ''}`
+      : t.degraded === 'haptic_lost' ? 'degraded "haptic_lost" (the handler stream fell silent for longer than the watchdog)' : null;
+  });
 
   await sleep(1500); // the control tick's statistics with only this (light) viewer connected
   const tickBefore = { ...tel.tick_us };
@@ -223,6 +228,7 @@ async function main() {
   });
 
   step(`the page open for ${watchS} s: no SafeStop, no degraded state`);
+  const unwatchIdle = useMock ? () => {} : watch('the page open, nobody driving', (t) => (t.degraded ? `degraded "${t.degraded}"` : null));
   {
     const t0 = Date.now(), o0 = tel.overruns;
     while (Date.now() - t0 < watchS * 1000) {
@@ -230,8 +236,11 @@ async function main() {
       throwIfViolated();
       if (server && server.exitCode !== null) throw new StepFailure(`the server exited with ${server.exitCode}`);
     }
-    ok(`${watchS} s with the page open: mode ${tel.mode}, no SafeStop, no degraded state (overruns counted: ${tel.overruns - o0})`);
+    if (tel.mode !== 'idle') throw new StepFailure(`the session left idle by itself: mode ${tel.mode}`);
+    ok(`${watchS} s with the page open: mode ${tel.mode}, no SafeStop, no degraded state (missed periods counted: ${tel.overruns - o0})`);
   }
+
+  unwatchIdle();
 
   step('force plot receives data');
   const p0 = await page.evaluate(() => window.__palpa.forcePoints());
@@ -300,10 +309,12 @@ async function main() {
     await waitFor(() => { throwIfViolated(); return tel.mode === 'teleoperation'; }, 'telemetry mode = teleoperation');
     const unhold = holdMode('teleoperation');
     const p0 = pos(tel);
-    let moved = 0, deadmanSeen = 0, samples = 0;
+    let moved = 0, deadmanSeen = 0, samples = 0, counting = false;
     const unmeasure = watch('teleoperation measure', (t) => {
-      samples++;
-      if (t.deadman) deadmanSeen++;
+      if (counting) {
+        samples++;
+        if (t.deadman) deadmanSeen++;
+      }
       moved = Math.max(moved, Math.hypot(...pos(t).map((x, i) => x - p0[i])));
       return null;
     });
@@ -311,6 +322,7 @@ async function main() {
     await page.mouse.move(5, 5); // keys go to the page, not to an input field
     await page.keyboard.down('Shift');
     const t0 = Date.now();
+    setTimeout(() => (counting = true), 300); // the first handler message with the dead-man reaches the session
     await page.keyboard.down('d');
     await sleep(1500);
     await page.keyboard.up('d');
@@ -321,12 +333,14 @@ async function main() {
       await sleep(200);
       throwIfViolated();
     }
+    counting = false;
     await page.keyboard.up('Shift');
     await sleep(300);
     throwIfViolated();
     unmeasure();
     unhold();
-    if (deadmanSeen < 0.8 * samples) throw new StepFailure(`the dead-man was held for 10 s but telemetry showed it in only ${deadmanSeen} of ${samples} messages`);
+    // (Input the page could not refresh for 250 ms releases the dead-man: a page starved that long shows here.)
+    if (deadmanSeen < 0.9 * samples) throw new StepFailure(`the dead-man was held for 10 s but telemetry showed it in only ${deadmanSeen} of ${samples} messages`);
     if (moved < 0.002) throw new StepFailure(`the probe moved only ${(1000 * moved).toFixed(2)} mm while the handler moved 30 mm with the dead-man held`);
     ok(`teleoperation held for 10 s with the dead-man (${deadmanSeen}/${samples} telemetry messages), probe moved up to ${(1000 * moved).toFixed(1)} mm`);
   }
@@ -374,7 +388,7 @@ async function main() {
     console.log(`e2e: handler stream at the server since Take control: ${h.gaps} gaps, inter-arrival p50 ${h.gap_ms.p50.toFixed(0)} ms, ` +
       `p99 ${h.gap_ms.p99.toFixed(0)} ms, max ${h.gap_ms.max.toFixed(1)} ms (the session's watchdog: ${lim.toFixed(0)} ms)`);
     if (!useMock && h.gaps < 100) throw new StepFailure(`only ${h.gaps} handler gaps measured since Take control: the stream is not running at 50 Hz`);
-    ok('handler stream measured');
+    ok(`handler stream measured${fadedSeen ? `; haptics faded in ${fadedSeen} telemetry messages (late elastograms: RF synthesis slower than the frame rate)` : ''}`);
   }
   unwatchSafety();
 

@@ -117,7 +117,7 @@ export interface HandlerInputState {
 export const INPUT_HEARTBEAT_MS = 50;
 /** Input state older than this no longer holds the dead-man (the page stopped answering), ms. */
 export const INPUT_STALE_MS = 250;
-/** The handler stream's period, ms (50 Hz; PROTOCOL.md asks 30-60 Hz). */
+/** The handler stream's period, ms (50 Hz, PROTOCOL.md). */
 export const HANDLER_PERIOD_MS = 20;
 
 /**

@@ -462,7 +462,7 @@ function inputTick(): void {
 function startHandlerStream(): void {
   handlerTimer = setInterval(inputTick, INPUT_HEARTBEAT_MS);
   inputTick();
-  toNet({ op: 'stream', on: true }); // 50 Hz from the worker (PROTOCOL.md: 30-60 Hz)
+  toNet({ op: 'stream', on: true }); // 50 Hz from the worker (PROTOCOL.md)
   log('info', `you hold control: handler stream on (50 Hz; the session's watchdog trips after ${(handlerLimits.timeout_s * 1000).toFixed(0)} ms of silence)`);
 }
 function stopHandlerStream(): void {

@@ -51,8 +51,8 @@ struct ProtocolLimits {
   /// The session's haptic watchdog for the virtual handler, s (sent in hello
   /// as handler_limits.timeout_s; the session sets it from its console options).
   double handler_timeout_s = 0.1;
-  int lines = 128;                     ///< RF frame: ROI u in [0, lines − 1]
-  int samples = 5120;                  ///< ROI v in [0, samples − 1]
+  int lines = 128;    ///< RF frame: ROI u in [0, lines − 1]
+  int samples = 5120; ///< ROI v in [0, samples − 1]
 };
 
 struct HandlerInput {

@@ -62,7 +62,7 @@ struct ConsoleOptions {
   /// a real 1 kHz device): a browser on a loaded machine is not a 1 kHz
   /// device. README "Console" says why this stays safe.
   double handler_timeout_s = kDefaultHandlerTimeout_s;
-  static constexpr double kDefaultHandlerTimeout_s = 0.1;
+  static constexpr double kDefaultHandlerTimeout_s = 0.5;
   static constexpr double kMinHandlerTimeout_s = 0.02; ///< one handler period (50 Hz)
   static constexpr double kMaxHandlerTimeout_s = 1.0;
 };
