@@ -81,6 +81,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     unsigned short port = 8080;
     std::string web_root;
     std::string record_rf;
+    double handler_timeout_s = ConsoleOptions::kDefaultHandlerTimeout_s;
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -106,6 +107,12 @@ void add_sim(CLI::App& app, CommandList& commands) {
   sub->add_option("--record-rf", opt->record_rf,
                   "Record the RF frames with probe pose, contact force and time stamps to a PLUS sequence "
                   "file (.igs.mha; 3D Slicer Sequences, PLUS; `palpa replay` re-runs the imaging on it)");
+  sub->add_option("--handler-timeout", opt->handler_timeout_s,
+                  fmt::format("With --ui: the haptic watchdog's timeout for the console's virtual handler, s "
+                              "(default {}; a real device's is supervisor.haptic_timeout_s)",
+                              ConsoleOptions::kDefaultHandlerTimeout_s))
+      ->check(CLI::Range(ConsoleOptions::kMinHandlerTimeout_s,
+                         ConsoleOptions::kMaxHandlerTimeout_s));
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -132,6 +139,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
       ConsoleOptions c;
       c.bind = opt->bind;
       c.port = opt->port;
+      c.handler_timeout_s = opt->handler_timeout_s;
       c.web_root = opt->web_root.empty() ? default_web_root() : std::filesystem::path(opt->web_root);
       if (!std::filesystem::exists(c.web_root / "index.html")) {
         throw std::runtime_error("--ui: the console is not built (no " +
@@ -145,6 +153,8 @@ void add_sim(CLI::App& app, CommandList& commands) {
       // A console session runs until Ctrl-C (the recorder streams its rows, so
       // memory stays flat), or until --duration cuts it.
       cfg.duration_s = std::numeric_limits<double>::infinity();
+      // The supervisor's haptic watchdog watches the virtual handler with its own timeout.
+      cfg.supervisor.haptic_timeout_s = opt->handler_timeout_s;
       so.realtime = true;
       console = std::make_unique<ConsoleObserver>(std::move(c));
       so.observer = console.get();

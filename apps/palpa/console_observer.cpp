@@ -36,6 +36,7 @@ constexpr float kStrainRange = 0.04f; // images encode strain in ±4 % (PROTOCOL
 /// it would a silent device.
 class ConsoleHandler final : public hw::HapticDevice {
 public:
+  explicit ConsoleHandler(double timeout_s) noexcept : timeout_s_(timeout_s) {}
   void configure() override {}
   void activate() override {}
   void deactivate() override {}
@@ -56,7 +57,7 @@ public:
     out.t_s = stamp_s_;
     out.b_M_h = b_M_h_;
     out.button[0] = out.button[1] = false;
-    return now_s - stamp_s_ > 0.1 ? hw::Status::stale : hw::Status::ok;
+    return now_s - stamp_s_ > timeout_s_ ? hw::Status::stale : hw::Status::ok;
   }
   /// The rendered force has no device to go to: the console shows it from telemetry.
   [[nodiscard]] hw::Status write_force(double /*now_s*/, double /*fz_N*/) noexcept override {
@@ -65,6 +66,7 @@ public:
   [[nodiscard]] bool deadman() const noexcept { return deadman_; }
 
 private:
+  double timeout_s_;
   double stamp_s_ = -1e9;
   bool deadman_ = false;
   geometry::Matrix4 b_M_h_ = runtime::ScriptedOperator::b_M_h_rest();
@@ -307,7 +309,7 @@ struct ConsoleObserver::Impl {
   std::unique_ptr<console::Bridge> bridge;
   std::unique_ptr<console::Server> server;
   std::optional<ConsolePort> port;
-  ConsoleHandler handler;
+  ConsoleHandler handler{ConsoleOptions::kDefaultHandlerTimeout_s};
   double clock0 = 0.0;
   double roi_line_spacing = 1.0, roi_sample_spacing = 1.0;
   std::chrono::steady_clock::time_point wall0{};
@@ -323,6 +325,7 @@ struct ConsoleObserver::Impl {
 
 ConsoleObserver::ConsoleObserver(ConsoleOptions options) : impl_(std::make_unique<Impl>()) {
   impl_->opt = std::move(options);
+  impl_->handler = ConsoleHandler(impl_->opt.handler_timeout_s);
 }
 
 ConsoleObserver::~ConsoleObserver() = default;
@@ -348,6 +351,7 @@ void ConsoleObserver::on_configured(const runtime::SessionView& v) {
   so.controller = v.config.controller;
   so.limits.lines = v.frame_template.lines;
   so.limits.samples = v.frame_template.samples;
+  so.limits.handler_timeout_s = s.opt.handler_timeout_s;
   so.hello_json = hello_json(v, s.images->fan(), so);
   s.server = std::make_unique<console::Server>(so, *s.bridge);
   s.server->start();

@@ -23,6 +23,14 @@ struct ConsoleOptions {
   std::filesystem::path web_root;                       ///< the built front-end (web/dist)
   std::function<void(const std::string& url)> on_ready; ///< called once it listens
   std::ostream* progress = nullptr;                     ///< the console's statistics at the end, if set
+  /// The haptic watchdog's timeout for the console's virtual handler, s
+  /// (`--handler-timeout`, replaces supervisor.haptic_timeout_s, which is for
+  /// a real 1 kHz device): a browser on a loaded machine is not a 1 kHz
+  /// device. README "The web console" says why this stays safe.
+  double handler_timeout_s = kDefaultHandlerTimeout_s;
+  static constexpr double kDefaultHandlerTimeout_s = 0.5;
+  static constexpr double kMinHandlerTimeout_s = 0.02; ///< one handler period (50 Hz)
+  static constexpr double kMaxHandlerTimeout_s = 1.0;
 };
 
 class ConsoleObserver final : public runtime::SessionObserver {
