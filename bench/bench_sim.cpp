@@ -3,6 +3,9 @@
 // Run: build/bench/bench_sim --benchmark_repetitions=5 --benchmark_format=json
 #include <benchmark/benchmark.h>
 
+#include <string>
+#include <vector>
+
 #include "palpa/sim/contact.hpp"
 #include "palpa/sim/rf.hpp"
 #include "palpa/sim/scenario.hpp"
@@ -78,6 +81,35 @@ void BM_RfFrameSynthesis(benchmark::State& state) {
   state.counters["scatterers"] = static_cast<double>(sim.scatterers().size());
 }
 BENCHMARK(BM_RfFrameSynthesis)->Unit(benchmark::kMillisecond);
+
+/// The paper run's world (scenarios/paper.yaml: 128 x 5120 samples, its
+/// phantom and slab), the frame `palpa sim` synthesises 40 times a second.
+Scenario paper_scenario() {
+  const std::vector<std::string> session_sections = {"session", "robot",    "sensor",   "calibration",
+                                                     "control", "supervisor", "haptic", "elasto",
+                                                     "operator", "snapshots", "faults"};
+  return load_scenario(std::string(PALPA_SOURCE_DIR) + "/scenarios/paper.yaml", session_sections);
+}
+
+// One 128 x 5120 frame of the paper scenario, deformed at 4 mm (issue 16 item 3: <= 10 ms).
+void BM_RfFramePaper(benchmark::State& state) {
+  const Scenario sc = paper_scenario();
+  ContactSolution s;
+  solve_contact(sc.phantom, sc.probe, sc.fem, probe_pose(0.0), s);
+  RfSimulator sim(sc);
+  auto frame = sim.make_frame();
+  std::uint64_t id = 0;
+  for (auto _ : state) {
+    // The palpation: a new indentation every frame.
+    const double d = 0.004 + 0.0005 * static_cast<double>(id % 8);
+    const bool ok = sim.synthesize(s, probe_pose(d), 0.025 * static_cast<double>(id), id, frame);
+    ++id;
+    benchmark::DoNotOptimize(ok);
+    benchmark::DoNotOptimize(frame.data.data());
+  }
+  state.counters["scatterers"] = static_cast<double>(sim.scatterers().size());
+}
+BENCHMARK(BM_RfFramePaper)->Unit(benchmark::kMillisecond);
 
 // The same frame without tissue deformation (rigid phantom, no FEM field).
 void BM_RfFrameRigid(benchmark::State& state) {
