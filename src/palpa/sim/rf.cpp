@@ -63,7 +63,7 @@ inline int floor_int(float x) noexcept {
 }
 
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
-#define PALPA_SIM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#define PALPA_SIM_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define PALPA_SIM_SIMD_CLONES
 #endif
@@ -425,8 +425,9 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   const Eigen::Matrix<float, 3, 4> cp_M_pl =
       (ph_M_cp.inverse() * ph_M_pl).matrix().topRows<3>().cast<float>();
   const auto padded = static_cast<std::size_t>(pr.samples) + 2 * static_cast<std::size_t>(half_taps_);
-  std::fill(refl_re_.begin(), refl_re_.end(), 0.0f);
-  std::fill(refl_im_.begin(), refl_im_.end(), 0.0f);
+  // refl_re_/refl_im_ are zero here: the constructor zeroes them and the
+  // FIR pass below clears each line after reading it (while it is in cache;
+  // a memset of the whole array streams it out to memory).
 
   const auto r0 = static_cast<float>(pr.radius_m);
   const auto samples_per_m = static_cast<float>(2.0 * pr.sampling_frequency_hz / pr.sound_speed_m_per_s);
@@ -490,7 +491,15 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
     const int* b_klo = b_klo_.data();
     const int* b_khi = b_khi_.data();
     // Phase C (scatter): add into the reflectivity of every line reached.
-    for (int j = 0; j < m; ++j) {
+    // The block is sorted by range: neighbours hit the same bins, and a
+    // load after a store to the same bin waits for it. Taking the block's
+    // quarters in turn keeps four independent chains in flight.
+    const int quarter = (m + 3) / 4;
+    for (int i = 0; i < 4 * quarter; ++i) {
+      const int j = (i % 4) * quarter + i / 4;
+      if (j >= m) {
+        continue;
+      }
       float w = b_w0[j];
       float ratio = b_r0[j];
       const float rs = b_rs[j];
@@ -518,6 +527,10 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
     const float* ri = refl_im_.data() + static_cast<std::size_t>(k) * padded;
     float* y = line_out_.data();
     fir_line(pr.samples, taps, h_re_.data(), h_im_.data(), rr, ri, y);
+    std::fill_n(refl_re_.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(k) * padded),
+                padded, 0.0f);
+    std::fill_n(refl_im_.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(k) * padded),
+                padded, 0.0f);
     const std::size_t line_at = static_cast<std::size_t>(k) * static_cast<std::size_t>(pr.samples);
     add_noise_quantize(pr.samples, y, noise_sigma_.data(), noise_table_.data() + noise_start + line_at,
                        out.data.data() + line_at);
