@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <complex>
+#include <random>
 #include <vector>
 
 #include <fftw3.h>
@@ -291,6 +292,107 @@ TEST(Rf, DeformationMovesDeepScatterersLessThanTheProbe) {
   std::printf("1 mm indentation: deep echoes move %.2f samples (rigid: %.2f)\n", lag, -full);
   EXPECT_LT(lag, -0.2 * full); // earlier echoes
   EXPECT_GT(lag, -0.8 * full);
+}
+
+/// The model of the file comment of rf.hpp summed directly: every scatterer,
+/// every line, every sample at the full rate, in double, no cutoff:
+///   RF_k(n) = S Σ_i a_i w_lat(r_i (θ_i - θ_k)) w_el(z_i) env(n/fs - τ_i) cos(2π f0 (n/fs - τ_i)).
+/// The probe at the identity pose, no deformation, no noise.
+std::vector<double> naive_rf(const Scenario& sc, const Scatterers& s, double scale) {
+  const ProbeParams& p = sc.probe;
+  const double k_fwhm = 2.0 * std::sqrt(2.0 * std::log(2.0));
+  const double sig_l = sc.rf.lateral_fwhm_m / k_fwhm;
+  const double sig_e = sc.rf.elevation_fwhm_m / k_fwhm;
+  const double sig_f = sc.rf.fractional_bandwidth * sc.rf.center_frequency_hz / k_fwhm;
+  const double sig_t = 1.0 / (2.0 * M_PI * sig_f);
+  const double fs = p.sampling_frequency_hz;
+  std::vector<double> rf(static_cast<std::size_t>(p.lines) * static_cast<std::size_t>(p.samples), 0.0);
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const double x = s.x_m[i];
+    const double yc = s.y_m[i] + p.radius_m;
+    const double z = s.z_m[i];
+    const double r = std::hypot(x, yc);
+    const double th = std::atan2(x, yc);
+    const double tau = 2.0 * (r - p.radius_m) / p.sound_speed_m_per_s;
+    const double w_el = std::exp(-z * z / (2.0 * sig_e * sig_e));
+    for (int k = 0; k < p.lines; ++k) {
+      const double lat = r * (th - (k - 0.5 * (p.lines - 1)) * p.line_pitch_rad);
+      const double w = s.amplitude[i] * w_el * std::exp(-lat * lat / (2.0 * sig_l * sig_l));
+      // Samples within ±10 σ_t of the echo (the Gaussian is below e^-50 beyond).
+      const int n_lo = std::max(0, static_cast<int>((tau - 10.0 * sig_t) * fs));
+      const int n_hi = std::min(p.samples, static_cast<int>((tau + 10.0 * sig_t) * fs) + 1);
+      for (int n = n_lo; n < n_hi; ++n) {
+        const double t = n / fs - tau;
+        rf[static_cast<std::size_t>(k) * static_cast<std::size_t>(p.samples) + static_cast<std::size_t>(n)] +=
+            scale * w * std::exp(-t * t / (2.0 * sig_t * sig_t)) * std::cos(2.0 * M_PI * sc.rf.center_frequency_hz * t);
+      }
+    }
+  }
+  return rf;
+}
+
+TEST(Rf, BasebandSynthesisMatchesTheDirectSumAtTheFullRate) {
+  Scenario sc = small_scenario();
+  sc.probe.lines = 16;
+  sc.probe.samples = 800; // 15 mm
+  sc.rf.signal_rms_counts = 3000.0;
+  RfSimulator sim(sc);
+  EXPECT_EQ(sim.baseband().decimation, 4); // 4.5 MHz, 60 %, 40 MHz: 10 MHz complex baseband
+  // Scatterers of the default density's order, seeded, in the sector and
+  // within the elevation beam.
+  std::mt19937_64 gen(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  Scatterers s;
+  const double half = 0.5 * (sc.probe.lines - 1) * sc.probe.line_pitch_rad;
+  for (int i = 0; i < 6000; ++i) {
+    const double r = sc.probe.radius_m + 0.0005 + 0.014 * u(gen);
+    const double th = (2.0 * u(gen) - 1.0) * half;
+    const double z = (2.0 * u(gen) - 1.0) * 0.003;
+    s.push_back(Eigen::Vector3d(r * std::sin(th), r * std::cos(th) - sc.probe.radius_m, z),
+                u(gen) < 0.5 ? -1.0 : 1.0);
+  }
+  sim.set_scatterers(s);
+  const io::RfFrame f = synth(sim, probe_at(0.0, 0.0));
+  const std::vector<double> ref = naive_rf(sc, s, sim.amplitude_scale());
+  double ab = 0.0, aa = 0.0, bb = 0.0, e2 = 0.0;
+  for (int k = 0; k < sc.probe.lines; ++k) {
+    for (int n = 0; n < sc.probe.samples; ++n) {
+      const double a = f.at(k, n);
+      const double b = ref[static_cast<std::size_t>(k) * static_cast<std::size_t>(sc.probe.samples) +
+                           static_cast<std::size_t>(n)];
+      ab += a * b;
+      aa += a * a;
+      bb += b * b;
+      e2 += (a - b) * (a - b);
+    }
+  }
+  const double rho = ab / std::sqrt(aa * bb);
+  const double rel_rms = std::sqrt(e2 / bb);
+  std::printf("baseband vs direct sum: correlation %.5f, RMS error %.2f %% of the RMS (%.0f counts)\n", rho,
+              100.0 * rel_rms, std::sqrt(bb / static_cast<double>(f.size())));
+  // The lateral and elevation cutoffs at 2.5 σ drop erfc(2.5) = 4e-4 of each
+  // beam's energy (about 2 % RMS each); the cascade's own error is < 0.1 %.
+  EXPECT_GT(rho, 0.999);
+  EXPECT_LT(rel_rms, 0.04);
+}
+
+TEST(Rf, FramesAreDeterministicForASeed) {
+  Scenario sc = small_scenario();
+  sc.rf.noise_enabled = true;
+  ContactSolution s;
+  solve_contact(sc.phantom, sc.probe, sc.fem, probe_at(0.0, 0.0), s);
+  RfSimulator a(sc);
+  RfSimulator b(sc);
+  sc.rf.seed += 1;
+  RfSimulator c(sc);
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Isometry3d pose = probe_at(0.0, 0.001 * i);
+    const io::RfFrame fa = synth(a, pose, s);
+    const io::RfFrame fb = synth(b, pose, s);
+    const io::RfFrame fc = synth(c, pose, s);
+    EXPECT_EQ(fa.data, fb.data) << "frame " << i;
+    EXPECT_NE(fa.data, fc.data) << "frame " << i;
+  }
 }
 
 TEST(Rf, SynthesisDoesNotAllocate) {

@@ -6,6 +6,8 @@
 #include <numeric>
 #include <random>
 
+#include <fmt/format.h>
+
 namespace palpa::sim {
 namespace {
 
@@ -68,21 +70,91 @@ inline int floor_int(float x) noexcept {
 #define PALPA_SIM_SIMD_CLONES
 #endif
 
-/// One line's FIR: y[v] = Σ_m (h_re[m] re[v + 2K - m] - h_im[m] im[v + 2K - m]),
-/// the real part of the complex reflectivity convolved with the pulse.
-PALPA_SIM_SIMD_CLONES
-void fir_line(int samples, int taps, const float* __restrict h_re, const float* __restrict h_im,
-              const float* __restrict re, const float* __restrict im, float* __restrict y) noexcept {
-  for (int v = 0; v < samples; ++v) {
-    y[v] = 0.0f;
+/// Splat of one block's echoes into the baseband bins (stage 1, see the
+/// file comment): for each echo j and each line k it reaches,
+/// beta[k][j0 + t] += w_k c_j g1_q[t], t < Taps, complex interleaved
+/// (re, im) so that a tap row is one contiguous run of 2 Taps floats:
+/// dst[2t] += cr ka[2t] + ci kb[2t], ka = (Re g, Im g), kb = (-Im g, Re g).
+/// The block is sorted by range, so neighbours hit the same bins and a load
+/// after a store to the same bin waits for it: the block's quarters are
+/// taken in turn to keep four independent chains in flight.
+using Vec16 = float __attribute__((vector_size(64)));
+
+template <int Taps>
+[[gnu::always_inline]] inline void splat_block(int m, std::size_t line_stride, const float* __restrict ka,
+                                               const float* __restrict kb, const float* __restrict b_are,
+                                               const float* __restrict b_aim, const float* __restrict b_w0,
+                                               const float* __restrict b_r0, const float* __restrict b_rs,
+                                               const int* __restrict b_col, const int* __restrict b_row,
+                                               const int* __restrict b_klo, const int* __restrict b_khi,
+                                               float* __restrict beta) noexcept {
+  constexpr int width = 2 * Taps;
+  const int quarter = (m + 3) / 4;
+  for (int i = 0; i < 4 * quarter; ++i) {
+    const int j = (i % 4) * quarter + i / 4;
+    if (j >= m) {
+      continue;
+    }
+    float w = b_w0[j];
+    float ratio = b_r0[j];
+    const float rs = b_rs[j];
+    const float* a = ka + static_cast<std::size_t>(b_row[j]) * width;
+    const float* b = kb + static_cast<std::size_t>(b_row[j]) * width;
+    const auto col = 2 * static_cast<std::size_t>(b_col[j]);
+    for (int k = b_klo[j]; k <= b_khi[j]; ++k) {
+      const float cr = b_are[j] * w;
+      const float ci = b_aim[j] * w;
+      float* dst = beta + static_cast<std::size_t>(k) * line_stride + col;
+      // GCC vector extension: 16 floats, one AVX-512 register (two AVX2,
+      // four SSE); unaligned loads and stores through memcpy.
+      for (int t = 0; t < width; t += 16) {
+        Vec16 va;
+        Vec16 vb;
+        Vec16 vd;
+        std::memcpy(&va, a + t, sizeof va);
+        std::memcpy(&vb, b + t, sizeof vb);
+        std::memcpy(&vd, dst + t, sizeof vd);
+        vd += cr * va + ci * vb;
+        std::memcpy(dst + t, &vd, sizeof vd);
+      }
+      w *= ratio;
+      ratio *= rs;
+    }
   }
-  for (int m = 0; m < taps; ++m) {
-    const float hr = h_re[m];
-    const float hi = h_im[m];
-    const float* br = re + (taps - 1 - m); // rp[n + 2K - m]
-    const float* bi = im + (taps - 1 - m);
-    for (int v = 0; v < samples; ++v) {
-      y[v] += hr * br[v] - hi * bi[v];
+}
+
+PALPA_SIM_SIMD_CLONES
+void splat_block8(int m, std::size_t line_stride, const float* ka, const float* kb, const float* b_are,
+                  const float* b_aim, const float* b_w0, const float* b_r0, const float* b_rs,
+                  const int* b_col, const int* b_row, const int* b_klo, const int* b_khi,
+                  float* beta) noexcept {
+  splat_block<8>(m, line_stride, ka, kb, b_are, b_aim, b_w0, b_r0, b_rs, b_col, b_row, b_klo, b_khi, beta);
+}
+
+PALPA_SIM_SIMD_CLONES
+void splat_block16(int m, std::size_t line_stride, const float* ka, const float* kb, const float* b_are,
+                   const float* b_aim, const float* b_w0, const float* b_r0, const float* b_rs,
+                   const int* b_col, const int* b_row, const int* b_klo, const int* b_khi,
+                   float* beta) noexcept {
+  splat_block<16>(m, line_stride, ka, kb, b_are, b_aim, b_w0, b_r0, b_rs, b_col, b_row, b_klo, b_khi, beta);
+}
+
+/// Stage 2 of one line, one output phase p (see the file comment):
+/// yp[m] = Σ_t Re{β[m + t] h2_p[t]} over the taps of that phase, for m in
+/// [0, count); br/bi the deinterleaved bins from the phase's first tap.
+PALPA_SIM_SIMD_CLONES
+void interpolate_phase(int count, int taps, const float* __restrict h_re, const float* __restrict h_im,
+                       const float* __restrict br, const float* __restrict bi, float* __restrict yp) noexcept {
+  for (int v = 0; v < count; ++v) {
+    yp[v] = 0.0f;
+  }
+  for (int t = 0; t < taps; ++t) {
+    const float hr = h_re[t];
+    const float hi = h_im[t];
+    const float* r = br + t;
+    const float* im = bi + t;
+    for (int v = 0; v < count; ++v) {
+      yp[v] += hr * r[v] - hi * im[v];
     }
   }
 }
@@ -150,23 +222,25 @@ void to_probe_frame(int m, const ToProbeParams& params, const float* __restrict 
 /// Constants of echo_geometry (a local copy keeps them in registers).
 struct EchoParams {
   float inv_2se2, r0, samples_per_m, cut_e, s_lo, s_hi, phase_per_sample, pitch, mid, cut_l, inv_2sl2, scale;
-  int lines, half_taps;
+  float splat_origin, inv_decimation, decimation, rows; ///< stage-1 grid (see the file comment)
+  int lines;
 };
 
 /// Per scatterer j of a block (probe-frame position tx, ty, tz): the echo's
-/// nearest sample column, its complex amplitude a w_el e^{-i 2π f0 δ/fs},
-/// the span of lines [k_lo, k_hi] within the lateral cutoff (k_hi = -1 if
-/// the echo is outside the image) and the start of the lateral Gaussian
-/// recurrence. Element-wise and branch-free so that it auto-vectorises
-/// (restrict pointers, a local copy of the constants). Built for AVX2
-/// and for the baseline ISA; the loader picks the one the CPU runs
-/// (GCC function multi-versioning).
+/// first baseband bin j0 and kernel row q (its sub-bin position), its
+/// complex amplitude a w_el e^{i ω0 δ} (δ the residual of the row's
+/// quantised position), the span of lines [k_lo, k_hi] within the lateral
+/// cutoff (k_hi = -1 if the echo is outside the image) and the start of the
+/// lateral Gaussian recurrence. Element-wise and branch-free so that it
+/// auto-vectorises (restrict pointers, a local copy of the constants).
+/// Built for AVX-512, AVX2 and the baseline ISA; the loader picks the one
+/// the CPU runs (GCC function multi-versioning).
 PALPA_SIM_SIMD_CLONES
 void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, const float* __restrict ty,
                    const float* __restrict tz, const float* __restrict amp, float* __restrict b_are,
                    float* __restrict b_aim, float* __restrict b_w0, float* __restrict b_r0,
-                   float* __restrict b_rs, int* __restrict b_col, int* __restrict b_klo,
-                   int* __restrict b_khi) noexcept {
+                   float* __restrict b_rs, int* __restrict b_col, int* __restrict b_row,
+                   int* __restrict b_klo, int* __restrict b_khi) noexcept {
   const EchoParams p = params;
   for (int j = 0; j < m; ++j) {
     const float z = tz[j];
@@ -175,18 +249,23 @@ void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, 
     const float yc = ty[j] + p.r0;
     const float x = tx[j];
     const float r = std::sqrt(x * x + yc * yc);
-    const float smp = (r - p.r0) * p.samples_per_m; // τ fs = 2 (r - R) fs / c
+    const float smp = (r - p.r0) * p.samples_per_m; // s = τ fs = 2 (r - R) fs / c
     // Non-short-circuit '&' of 0/1 ints keeps the loop branch-free.
     const bool valid = (static_cast<int>(std::abs(z) <= p.cut_e) & static_cast<int>(smp >= p.s_lo) &
                         static_cast<int>(smp <= p.s_hi) & static_cast<int>(std::abs(x) < yc)) != 0;
     const float s_safe = valid ? smp : 0.0f;
-    const int n0 = floor_int(s_safe + 0.5f);             // nearest sample
-    const float delta = s_safe - static_cast<float>(n0); // fractional delay, samples
-    // e^{-i 2π f0 δ / fs}, |φ| <= 0.36 rad: Taylor to φ^6 / φ^7 (error < 1e-6).
-    const float phi = p.phase_per_sample * delta;
-    const float p2 = phi * phi;
+    // Stage-1 grid: x_g = (s - R1 + P) / D >= 0, j0 = floor(x_g) + 1,
+    // φ = j0 - x_g in (0, 1], row q = round(φ Q), δ = D (φ - q / Q).
+    const float xg = (s_safe + p.splat_origin) * p.inv_decimation;
+    const int j0 = floor_int(xg) + 1;
+    const float phi = static_cast<float>(j0) - xg;
+    const int q = floor_int(phi * p.rows + 0.5f);
+    const float delta = p.decimation * (phi - static_cast<float>(q) / p.rows); // samples
+    // e^{i ω0 δ}, |ω0 δ| <= 0.2 rad: Taylor to φ^6 / φ^7 (error < 1e-8).
+    const float ph = p.phase_per_sample * delta;
+    const float p2 = ph * ph;
     const float cs = 1.0f - p2 * (0.5f - p2 * (1.0f / 24 - p2 * (1.0f / 720)));
-    const float sn = phi * (1.0f - p2 * (1.0f / 6 - p2 * (1.0f / 120 - p2 * (1.0f / 5040))));
+    const float sn = ph * (1.0f - p2 * (1.0f / 6 - p2 * (1.0f / 120 - p2 * (1.0f / 5040))));
     const float yc_safe = valid ? yc : 1.0f;
     const float t = std::min(std::max(x / yc_safe, -1.0f), 1.0f);
     const float uf = fast_atan_unit(t) / p.pitch + p.mid; // fractional scan line
@@ -203,7 +282,8 @@ void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, 
     const float a = amp[j] * p.scale * we * (valid ? 1.0f : 0.0f); // unconditional load
     b_are[j] = a * cs;
     b_aim[j] = a * sn;
-    b_col[j] = n0 + p.half_taps;
+    b_col[j] = valid ? j0 : 0;
+    b_row[j] = valid ? q : 0;
     b_klo[j] = k_lo;
     b_khi[j] = valid ? k_hi : -1;
   }
@@ -234,6 +314,55 @@ PulseShape pulse_shape(const RfParams& rf, double c) noexcept {
   p.sigma_t_s = 1.0 / (two_pi * p.sigma_f_hz); // Fourier pair of Gaussians
   p.axial_fwhm_m = 0.5 * c * fwhm_per_sigma * p.sigma_t_s;
   return p;
+}
+
+BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse, const ProbeParams& probe) {
+  BasebandPlan b;
+  const double fs = probe.sampling_frequency_hz;
+  b.sigma_samples = pulse.sigma_t_s * fs;
+  b.sigma1_samples = b.sigma_samples / std::sqrt(2.0); // σ1 = σ2, σ1² + σ2² = σ²
+  const double sigma_p = 0.5 * b.sigma_samples;        // σ1 σ2 / σ
+  b.r1_samples = rf.pulse_support_sigmas * b.sigma1_samples;
+  b.reach_samples = static_cast<int>(std::ceil(rf.pulse_support_sigmas * b.sigma_samples));
+  // The largest D whose sampling ripple 2 exp(-2π² σ_p² / D²) stays below
+  // kBasebandRipple and whose stage-1 window fits 8 (else 16) taps.
+  const double min_ratio = std::sqrt(std::log(2.0 / kBasebandRipple) / (2.0 * M_PI * M_PI));
+  b.decimation = 0;
+  for (const int taps : {8, 16}) {
+    for (int d = std::max(1, static_cast<int>(sigma_p / min_ratio)); d >= 1 && b.decimation == 0; --d) {
+      const int need = static_cast<int>(std::ceil(2.0 * b.r1_samples / d)) + 1;
+      if (sigma_p / d >= min_ratio && need <= taps) {
+        b.decimation = d;
+        b.taps1 = taps;
+      }
+    }
+    if (b.decimation != 0) {
+      break;
+    }
+  }
+  if (b.decimation == 0) {
+    throw ScenarioError(fmt::format(
+        "RF synthesis: the pulse envelope is {:.2f} samples long (sigma_t * fs; "
+        "rf.center_frequency_hz {} Hz, rf.fractional_bandwidth {}, probe.sampling_frequency_hz {} Hz): "
+        "expected at least {:.2f} samples (sample faster or narrow the bandwidth)",
+        b.sigma_samples, rf.center_frequency_hz, rf.fractional_bandwidth, fs, 2.0 * min_ratio));
+  }
+  const int d = b.decimation;
+  b.rows = kBasebandRows;
+  const double r2 = b.r1_samples; // stage 2 has the same σ and support
+  b.q_min = static_cast<int>(std::ceil(-r2 / d));
+  const int q_max = static_cast<int>(std::floor((d - 1 + r2) / d));
+  b.taps2 = q_max - b.q_min + 1;
+  // Origin P: the first splat bin of the earliest echo (s = -reach) is >= 0,
+  // and so is the first stage-2 tap of output 0.
+  b.origin_samples = static_cast<int>(
+      std::ceil(std::max(b.r1_samples + b.reach_samples, static_cast<double>(-b.q_min * d))));
+  const int last_splat =
+      static_cast<int>(std::floor((probe.samples - 1 + b.reach_samples - b.r1_samples + b.origin_samples) / d)) +
+      1 + b.taps1;
+  const int last_interp = (probe.samples - 1 + b.origin_samples) / d + q_max;
+  b.bins = std::max(last_splat, last_interp) + 1;
+  return b;
 }
 
 io::ProbeGeometry probe_geometry(const ProbeParams& probe, const RfParams& rf) {
@@ -331,18 +460,38 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   const RfParams& rf = sc_.rf;
   pulse_ = pulse_shape(rf, pr.sound_speed_m_per_s);
   const double fs = pr.sampling_frequency_hz;
-  // Complex pulse h[n] = env(n/fs) e^{i 2π f0 n/fs}, n = -K..K.
-  half_taps_ = static_cast<int>(std::ceil(rf.pulse_support_sigmas * pulse_.sigma_t_s * fs));
-  const int taps = 2 * half_taps_ + 1;
-  h_re_.resize(static_cast<std::size_t>(taps));
-  h_im_.resize(static_cast<std::size_t>(taps));
-  for (int m = 0; m < taps; ++m) {
-    const double t = (m - half_taps_) / fs;
-    const double env = std::exp(-t * t / (2.0 * pulse_.sigma_t_s * pulse_.sigma_t_s));
-    h_re_[static_cast<std::size_t>(m)] =
-        static_cast<float>(env * std::cos(two_pi * rf.center_frequency_hz * t));
-    h_im_[static_cast<std::size_t>(m)] =
-        static_cast<float>(env * std::sin(two_pi * rf.center_frequency_hz * t));
+  bb_ = baseband_plan(rf, pulse_, pr);
+  const double w0 = two_pi * rf.center_frequency_hz / fs; // ω0, rad per sample
+  const double sig1 = bb_.sigma1_samples;
+  // Stage-1 kernel rows: g1(x) e^{i ω0 x}, x = D (t + q/Q) - R1.
+  const auto width = static_cast<std::size_t>(2 * bb_.taps1);
+  splat_a_.assign(static_cast<std::size_t>(bb_.rows + 1) * width, 0.0f);
+  splat_b_.assign(splat_a_.size(), 0.0f);
+  for (int q = 0; q <= bb_.rows; ++q) {
+    for (int t = 0; t < bb_.taps1; ++t) {
+      const double x = bb_.decimation * (t + static_cast<double>(q) / bb_.rows) - bb_.r1_samples;
+      const double g = std::exp(-x * x / (2.0 * sig1 * sig1));
+      const std::size_t at = static_cast<std::size_t>(q) * width + 2 * static_cast<std::size_t>(t);
+      splat_a_[at] = static_cast<float>(g * std::cos(w0 * x));
+      splat_a_[at + 1] = static_cast<float>(g * std::sin(w0 * x));
+      splat_b_[at] = -splat_a_[at + 1];
+      splat_b_[at + 1] = splat_a_[at];
+    }
+  }
+  // Stage-2 taps per output phase p: N g2(x) e^{i ω0 x}, x = p - D q,
+  // q = q_min + t; N = D σ / (sqrt(2π) σ1 σ2) makes the cascade env(n - s).
+  const double sig = bb_.sigma_samples;
+  const double norm = bb_.decimation * sig / (std::sqrt(two_pi) * sig1 * sig1);
+  interp_re_.assign(static_cast<std::size_t>(bb_.decimation * bb_.taps2), 0.0f);
+  interp_im_.assign(interp_re_.size(), 0.0f);
+  for (int ph = 0; ph < bb_.decimation; ++ph) {
+    for (int t = 0; t < bb_.taps2; ++t) {
+      const double x = ph - bb_.decimation * static_cast<double>(bb_.q_min + t);
+      const double g = norm * std::exp(-x * x / (2.0 * sig1 * sig1));
+      const auto at = static_cast<std::size_t>(ph * bb_.taps2 + t);
+      interp_re_[at] = static_cast<float>(g * std::cos(w0 * x));
+      interp_im_[at] = static_cast<float>(g * std::sin(w0 * x));
+    }
   }
   // int16 scale: expected speckle RMS of unit-variance amplitudes at the
   // background density -> signal_rms_counts (see the file comment).
@@ -354,9 +503,11 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
                      (sigma_of_fwhm(rf.elevation_fwhm_m) * sqrt_pi) * (0.5 * sigma_ax * sqrt_pi);
   amp_scale_ = rf.signal_rms_counts / std::sqrt(var);
 
-  const auto padded = static_cast<std::size_t>(pr.samples) + 2 * static_cast<std::size_t>(half_taps_);
-  refl_re_.assign(static_cast<std::size_t>(pr.lines) * padded, 0.0f);
-  refl_im_.assign(static_cast<std::size_t>(pr.lines) * padded, 0.0f);
+  const auto bins = static_cast<std::size_t>(bb_.bins);
+  beta_.assign(static_cast<std::size_t>(pr.lines) * 2 * bins, 0.0f);
+  beta_re_.assign(bins, 0.0f);
+  beta_im_.assign(bins, 0.0f);
+  phase_out_.assign(bins, 0.0f);
   line_out_.assign(static_cast<std::size_t>(pr.samples), 0.0f);
   // Noise: table of N(0,1) and its RMS per sample after TGC.
   std::mt19937_64 gen(rf.seed ^ 0x6E6F697365ULL); // "noise"
@@ -378,7 +529,7 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   for (auto* v : {&b_x_, &b_y_, &b_z_, &b_are_, &b_aim_, &b_w0_, &b_r0_, &b_rs_}) {
     v->assign(block_, 0.0f);
   }
-  for (auto* v : {&b_col_, &b_klo_, &b_khi_}) {
+  for (auto* v : {&b_col_, &b_row_, &b_klo_, &b_khi_}) {
     v->assign(block_, 0);
   }
   // FEM workspace for the largest section of the block (its diagonal).
@@ -424,10 +575,9 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   const Eigen::Matrix<float, 3, 4> pl_M_ph = ph_M_pl.inverse().matrix().topRows<3>().cast<float>();
   const Eigen::Matrix<float, 3, 4> cp_M_pl =
       (ph_M_cp.inverse() * ph_M_pl).matrix().topRows<3>().cast<float>();
-  const auto padded = static_cast<std::size_t>(pr.samples) + 2 * static_cast<std::size_t>(half_taps_);
-  // refl_re_/refl_im_ are zero here: the constructor zeroes them and the
-  // FIR pass below clears each line after reading it (while it is in cache;
-  // a memset of the whole array streams it out to memory).
+  // beta_ is zero here: the constructor zeroes it and stage 2 below clears
+  // each line after reading it (while it is in cache; a memset of the whole
+  // array would stream it out to memory).
 
   const auto r0 = static_cast<float>(pr.radius_m);
   const auto samples_per_m = static_cast<float>(2.0 * pr.sampling_frequency_hz / pr.sound_speed_m_per_s);
@@ -439,8 +589,8 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   const float inv_2se2 = 1.0f / (2.0f * sig_e * sig_e);
   const float cut_l = static_cast<float>(beam_cutoff_sigmas) * sig_l;
   const float cut_e = static_cast<float>(beam_cutoff_sigmas) * sig_e;
-  const float s_lo = static_cast<float>(-half_taps_);
-  const float s_hi = static_cast<float>(pr.samples + half_taps_ - 1);
+  const auto s_lo = static_cast<float>(-bb_.reach_samples);
+  const auto s_hi = static_cast<float>(pr.samples - 1 + bb_.reach_samples);
   const auto scale = static_cast<float>(amp_scale_);
   // Mesh for the bilinear displacement.
   const auto mx0 = static_cast<float>(solution.mesh.x0_m);
@@ -455,7 +605,7 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   const float* un = u_nodes_f_.data();
 
   const auto phase_per_sample =
-      static_cast<float>(-two_pi * rf.center_frequency_hz / pr.sampling_frequency_hz);
+      static_cast<float>(two_pi * rf.center_frequency_hz / pr.sampling_frequency_hz); // ω0
   ToProbeParams ap{};
   for (int r_i = 0; r_i < 3; ++r_i) {
     for (int c_i = 0; c_i < 4; ++c_i) {
@@ -468,8 +618,24 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   ap.inv_hy = inv_hy;
   ap.nx = nx;
   ap.ny = ny;
-  const EchoParams bp{inv_2se2, r0,  samples_per_m, cut_e,    s_lo,  s_hi,     phase_per_sample,
-                      pitch,    mid, cut_l,         inv_2sl2, scale, pr.lines, half_taps_};
+  const EchoParams bp{inv_2se2,
+                      r0,
+                      samples_per_m,
+                      cut_e,
+                      s_lo,
+                      s_hi,
+                      phase_per_sample,
+                      pitch,
+                      mid,
+                      cut_l,
+                      inv_2sl2,
+                      scale,
+                      static_cast<float>(bb_.origin_samples - bb_.r1_samples),
+                      1.0f / static_cast<float>(bb_.decimation),
+                      static_cast<float>(bb_.decimation),
+                      static_cast<float>(bb_.rows),
+                      pr.lines};
+  const auto line_stride = 2 * static_cast<std::size_t>(bb_.bins);
   const std::size_t n = scat_.size();
   for (std::size_t start = 0; start < n; start += block_) {
     const int m = static_cast<int>(std::min<std::size_t>(block_, n - start));
@@ -479,58 +645,54 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
     // Phase A (gathers): deformed scatterer in the probe frame.
     to_probe_frame(m, ap, scat_.x_m.data() + start, scat_.y_m.data() + start, scat_.z_m.data() + start, un,
                    tx, ty, tz);
-    // Phase B (element-wise, auto-vectorised): echo sample, phase, lateral span, weights.
+    // Phase B (element-wise, auto-vectorised): echo bin, phase, lateral span, weights.
     echo_geometry(m, bp, tx, ty, tz, scat_.amplitude.data() + start, b_are_.data(), b_aim_.data(),
-                  b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_klo_.data(), b_khi_.data());
-    const float* b_are = b_are_.data();
-    const float* b_aim = b_aim_.data();
-    const float* b_w0 = b_w0_.data();
-    const float* b_r0 = b_r0_.data();
-    const float* b_rs = b_rs_.data();
-    const int* b_col = b_col_.data();
-    const int* b_klo = b_klo_.data();
-    const int* b_khi = b_khi_.data();
-    // Phase C (scatter): add into the reflectivity of every line reached.
-    // The block is sorted by range: neighbours hit the same bins, and a
-    // load after a store to the same bin waits for it. Taking the block's
-    // quarters in turn keeps four independent chains in flight.
-    const int quarter = (m + 3) / 4;
-    for (int i = 0; i < 4 * quarter; ++i) {
-      const int j = (i % 4) * quarter + i / 4;
-      if (j >= m) {
-        continue;
-      }
-      float w = b_w0[j];
-      float ratio = b_r0[j];
-      const float rs = b_rs[j];
-      const float are = b_are[j];
-      const float aim = b_aim[j];
-      const auto col = static_cast<std::size_t>(b_col[j]);
-      for (int k = b_klo[j]; k <= b_khi[j]; ++k) {
-        const std::size_t at = static_cast<std::size_t>(k) * padded + col;
-        refl_re_[at] += are * w;
-        refl_im_[at] += aim * w;
-        w *= ratio;
-        ratio *= rs;
-      }
+                  b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
+                  b_khi_.data());
+    // Phase C (stage 1): splat into the baseband bins of every line reached.
+    if (bb_.taps1 == 8) {
+      splat_block8(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
+                   b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
+                   b_khi_.data(), beta_.data());
+    } else {
+      splat_block16(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
+                    b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
+                    b_khi_.data(), beta_.data());
     }
   }
 
-  // Per line: RF = Re{ reflectivity * h } (direct FIR), + noise, int16.
-  // The noise table holds two frames of N(0,1); a random start in the first
-  // frame's span makes each frame's noise a fresh, unwrapped window.
-  const int taps = 2 * half_taps_ + 1;
+  // Per line (stage 2): RF[n] = Σ_j Re{β_j h2(n - t_j)} by output phase,
+  // + noise, int16. The noise table holds two frames of N(0,1); a random
+  // start in the first frame's span makes each frame's noise a fresh,
+  // unwrapped window.
   const std::size_t frame_size = out.size();
   const std::size_t noise_start = splitmix64(rng_state_) % frame_size;
+  const int dec = bb_.decimation;
+  const int origin = bb_.origin_samples;
   for (int k = 0; k < pr.lines; ++k) {
-    const float* rr = refl_re_.data() + static_cast<std::size_t>(k) * padded;
-    const float* ri = refl_im_.data() + static_cast<std::size_t>(k) * padded;
+    float* bl = beta_.data() + static_cast<std::size_t>(k) * line_stride;
+    for (int j = 0; j < bb_.bins; ++j) {
+      beta_re_[static_cast<std::size_t>(j)] = bl[2 * j];
+      beta_im_[static_cast<std::size_t>(j)] = bl[2 * j + 1];
+    }
+    std::fill_n(bl, line_stride, 0.0f); // cleared while in cache, for the next frame
     float* y = line_out_.data();
-    fir_line(pr.samples, taps, h_re_.data(), h_im_.data(), rr, ri, y);
-    std::fill_n(refl_re_.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(k) * padded),
-                padded, 0.0f);
-    std::fill_n(refl_im_.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(k) * padded),
-                padded, 0.0f);
+    for (int ph = 0; ph < dec; ++ph) {
+      // Outputs n = D mi + ph - P in [0, samples): mi in [m_lo, m_hi].
+      const int m_lo = (origin - ph + dec - 1) / dec;
+      const int m_hi = (pr.samples - 1 + origin - ph) / dec;
+      const int count = m_hi - m_lo + 1;
+      if (count <= 0) {
+        continue;
+      }
+      const auto first = static_cast<std::size_t>(m_lo + bb_.q_min);
+      interpolate_phase(count, bb_.taps2, interp_re_.data() + static_cast<std::size_t>(ph * bb_.taps2),
+                        interp_im_.data() + static_cast<std::size_t>(ph * bb_.taps2), beta_re_.data() + first,
+                        beta_im_.data() + first, phase_out_.data());
+      for (int i = 0; i < count; ++i) {
+        y[dec * (m_lo + i) + ph - origin] = phase_out_[static_cast<std::size_t>(i)];
+      }
+    }
     const std::size_t line_at = static_cast<std::size_t>(k) * static_cast<std::size_t>(pr.samples);
     add_noise_quantize(pr.samples, y, noise_sigma_.data(), noise_table_.data() + noise_start + line_at,
                        out.data.data() + line_at);

@@ -89,6 +89,32 @@ struct PulseShape {
 };
 [[nodiscard]] PulseShape pulse_shape(const RfParams& rf, double sound_speed_m_per_s) noexcept;
 
+/// Largest relative ripple of the baseband cascade's sampling sum
+/// (see BasebandPlan) the synthesis accepts.
+inline constexpr double kBasebandRipple = 5e-4;
+/// Sub-bin positions of the stage-1 kernel table (Q).
+inline constexpr int kBasebandRows = 32;
+
+/// Derived grid of the baseband synthesis (see the file comment), in RF
+/// samples unless named otherwise.
+struct BasebandPlan {
+  int decimation = 1;          ///< D: baseband bin spacing, samples
+  int taps1 = 8;               ///< stage-1 (splat) taps per echo and line: 8 or 16
+  int rows = kBasebandRows;    ///< Q: sub-bin rows of the stage-1 table
+  double sigma_samples = 0.0;  ///< σ = σ_t fs, the envelope
+  double sigma1_samples = 0.0; ///< σ1 = σ2 = σ / sqrt 2
+  double r1_samples = 0.0;     ///< stage support R1 = pulse_support_sigmas σ1
+  int reach_samples = 0;       ///< echoes within this of the image contribute
+  int origin_samples = 0;      ///< P: bin j sits at sample D j - P
+  int bins = 0;                ///< J: baseband bins per line
+  int q_min = 0;               ///< first stage-2 tap offset, bins
+  int taps2 = 0;               ///< stage-2 taps per output phase
+};
+/// The plan for `rf` and `probe`. Throws ScenarioError if no decimation
+/// meets kBasebandRipple with at most 16 stage-1 taps (a pulse shorter than
+/// ~1.3 samples or longer than ~3 samples per tap).
+[[nodiscard]] BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse, const ProbeParams& probe);
+
 /// The scenario's seeded scatterers (allocates; deterministic in rf.seed).
 [[nodiscard]] Scatterers make_scatterers(const Scenario& sc);
 
@@ -108,6 +134,8 @@ public:
   /// Speckle RMS in counts the int16 scale aims at
   /// (RfParams::signal_rms_counts).
   [[nodiscard]] double amplitude_scale() const noexcept { return amp_scale_; }
+  /// The baseband grid this simulator synthesises on.
+  [[nodiscard]] const BasebandPlan& baseband() const noexcept { return bb_; }
 
   /// Synthesises one frame with the probe at `ph_M_cp`, the tissue deformed
   /// by `solution` at the pose's indentation (no deformation if it is
@@ -122,16 +150,21 @@ private:
   PulseShape pulse_{};
   Scatterers scat_;
   double amp_scale_ = 1.0;
-  int half_taps_ = 0;
-  std::vector<float> h_re_; ///< complex pulse, 2K+1 taps
-  std::vector<float> h_im_;
+  BasebandPlan bb_{};
+  std::vector<float> splat_a_; ///< stage-1 rows (Q+1) x 2 taps1: (Re g, Im g) interleaved
+  std::vector<float> splat_b_; ///< the same as (-Im g, Re g)
+  std::vector<float> interp_re_; ///< stage-2 taps, D phases x taps2
+  std::vector<float> interp_im_;
   static constexpr std::size_t block_ = 512; ///< scatterers per processing block
   std::vector<float> b_x_, b_y_, b_z_;       ///< block: scatterer in cp
   std::vector<float> b_are_, b_aim_;         ///< block: complex amplitude
   std::vector<float> b_w0_, b_r0_, b_rs_;    ///< block: lateral weight recurrence
-  std::vector<int> b_col_, b_klo_, b_khi_;   ///< block: sample column, line span
-  std::vector<float> refl_re_;               ///< lines x (samples + 2K) reflectivity
-  std::vector<float> refl_im_;
+  std::vector<int> b_col_, b_row_;           ///< block: first baseband bin, table row
+  std::vector<int> b_klo_, b_khi_;           ///< block: line span
+  std::vector<float> beta_;     ///< lines x 2 bins: baseband bins β, complex interleaved
+  std::vector<float> beta_re_;  ///< one line's β, deinterleaved
+  std::vector<float> beta_im_;
+  std::vector<float> phase_out_; ///< one output phase of a line
   std::vector<float> line_out_;
   std::vector<float> noise_table_;
   std::vector<float> noise_sigma_; ///< per sample, counts
