@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numeric>
 #include <random>
 
@@ -75,9 +76,10 @@ inline int floor_int(float x) noexcept {
 /// beta[k][j0 + t] += w_k c_j g1_q[t], t < Taps, complex interleaved
 /// (re, im) so that a tap row is one contiguous run of 2 Taps floats:
 /// dst[2t] += cr ka[2t] + ci kb[2t], ka = (Re g, Im g), kb = (-Im g, Re g).
-/// The block is sorted by range, so neighbours hit the same bins and a load
-/// after a store to the same bin waits for it: the block's quarters are
-/// taken in turn to keep four independent chains in flight.
+/// The block is sorted by range, so neighbours hit overlapping bins, and a
+/// load that overlaps a pending store waits for it: the block's sixteen
+/// segments are taken in turn, so that sixteen independent chains are in
+/// flight (measured: 16 beat 4 by a third, bench_sim).
 using Vec16 = float __attribute__((vector_size(64)));
 
 template <int Taps>
@@ -89,9 +91,10 @@ template <int Taps>
                                                const int* __restrict b_klo, const int* __restrict b_khi,
                                                float* __restrict beta) noexcept {
   constexpr int width = 2 * Taps;
-  const int quarter = (m + 3) / 4;
-  for (int i = 0; i < 4 * quarter; ++i) {
-    const int j = (i % 4) * quarter + i / 4;
+  constexpr int chains = 16;
+  const int seg = (m + chains - 1) / chains;
+  for (int i = 0; i < chains * seg; ++i) {
+    const int j = (i % chains) * seg + i / chains;
     if (j >= m) {
       continue;
     }
@@ -537,11 +540,41 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   const Mesh big = make_mesh(0.0, diag, sc_.phantom.size_m.y(), sc_.fem.element_size_m);
   u_nodes_ = Eigen::VectorXd::Zero(Eigen::Index{2} * (big.nx + 2) * (big.ny + 2));
   u_nodes_f_.assign(static_cast<std::size_t>(u_nodes_.size()), 0.0f);
-  scat_ = make_scatterers(sc_);
+  pl0_M_ph_ = section_for(sc_.phantom, initial_pose(sc_)).ph_M_pl.inverse();
+  set_scatterers(make_scatterers(sc_));
 }
 
 void RfSimulator::set_scatterers(Scatterers s) {
-  scat_ = std::move(s);
+  // Elevation cells: a stable sort by cell keeps each cell's (line, range)
+  // order; a frame then takes the one contiguous run of cells its beam can reach.
+  const std::size_t n = s.size();
+  std::vector<int> cell(n);
+  int lo = 0;
+  int hi = -1;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d p_pl0 = pl0_M_ph_ * Eigen::Vector3d(s.x_m[i], s.y_m[i], s.z_m[i]);
+    cell[i] = static_cast<int>(std::floor(p_pl0.z() / kElevationCell_m));
+    lo = i == 0 ? cell[i] : std::min(lo, cell[i]);
+    hi = i == 0 ? cell[i] : std::max(hi, cell[i]);
+  }
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return cell[a] < cell[b]; });
+  Scatterers sorted;
+  for (auto* v : {&sorted.x_m, &sorted.y_m, &sorted.z_m, &sorted.amplitude}) {
+    v->reserve(n);
+  }
+  cell_first_ = lo;
+  cell_start_.assign(static_cast<std::size_t>(hi - lo + 2), 0);
+  for (const std::size_t i : order) {
+    sorted.x_m.push_back(s.x_m[i]);
+    sorted.y_m.push_back(s.y_m[i]);
+    sorted.z_m.push_back(s.z_m[i]);
+    sorted.amplitude.push_back(s.amplitude[i]);
+    ++cell_start_[static_cast<std::size_t>(cell[i] - lo + 1)];
+  }
+  std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
+  scat_ = std::move(sorted);
 }
 
 io::RfFrame RfSimulator::make_frame() const {
@@ -636,9 +669,42 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
                       static_cast<float>(bb_.rows),
                       pr.lines};
   const auto line_stride = 2 * static_cast<std::size_t>(bb_.bins);
-  const std::size_t n = scat_.size();
-  for (std::size_t start = 0; start < n; start += block_) {
-    const int m = static_cast<int>(std::min<std::size_t>(block_, n - start));
+  // The elevation cells the beam can reach: the corners of the box
+  // |x| <= X, -R <= y <= depth + reach, |z| <= cut_e in cp, expressed in the
+  // initial section frame, plus the largest in-plane displacement where the
+  // section is not parallel to it.
+  std::size_t first_scatterer = 0;
+  std::size_t n = 0;
+  if (scat_.size() > 0) {
+    float u_max = 0.0f;
+    for (int i = 0; i < dofs; ++i) {
+      u_max = std::max(u_max, std::abs(u_nodes_f_[static_cast<std::size_t>(i)]));
+    }
+    const Eigen::Isometry3d pl0_M_cp = pl0_M_ph_ * ph_M_cp;
+    const Eigen::Matrix3d pl0_R_pl = (pl0_M_ph_ * ph_M_pl).linear();
+    const double reach_m = pr.depth_m() + static_cast<double>(bb_.reach_samples) / samples_per_m;
+    const double x_box = pr.radius_m + reach_m;
+    double z_lo = std::numeric_limits<double>::infinity();
+    double z_hi = -z_lo;
+    for (int c = 0; c < 8; ++c) {
+      const Eigen::Vector3d corner((c & 1) != 0 ? x_box : -x_box, (c & 2) != 0 ? reach_m : -pr.radius_m,
+                                   (c & 4) != 0 ? cut_e : -cut_e);
+      const double z = (pl0_M_cp * corner).z();
+      z_lo = std::min(z_lo, z);
+      z_hi = std::max(z_hi, z);
+    }
+    const double margin = u_max * pl0_R_pl.row(2).head<2>().norm();
+    const auto cells = static_cast<int>(cell_start_.size()) - 1;
+    const int c_lo = std::clamp(static_cast<int>(std::floor((z_lo - margin) / kElevationCell_m)) - cell_first_, 0,
+                                cells);
+    const int c_hi = std::clamp(static_cast<int>(std::floor((z_hi + margin) / kElevationCell_m)) - cell_first_ + 1,
+                                0, cells);
+    first_scatterer = cell_start_[static_cast<std::size_t>(c_lo)];
+    n = cell_start_[static_cast<std::size_t>(std::max(c_lo, c_hi))] - first_scatterer;
+  }
+  for (std::size_t off = 0; off < n; off += block_) {
+    const std::size_t start = first_scatterer + off;
+    const int m = static_cast<int>(std::min<std::size_t>(block_, n - off));
     float* tx = b_x_.data();
     float* ty = b_y_.data();
     float* tz = b_z_.data();

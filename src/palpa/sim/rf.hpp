@@ -148,7 +148,13 @@ public:
 private:
   Scenario sc_;
   PulseShape pulse_{};
-  Scatterers scat_;
+  Scatterers scat_; ///< sorted by elevation cell, then (line, range)
+  /// Elevation cells of the initial section frame (kElevationCell_m thick):
+  /// cell c holds scatterers [cell_start_[c - cell_first_], cell_start_[c - cell_first_ + 1]).
+  static constexpr double kElevationCell_m = 0.001;
+  Eigen::Isometry3d pl0_M_ph_ = Eigen::Isometry3d::Identity();
+  int cell_first_ = 0;
+  std::vector<std::size_t> cell_start_{0};
   double amp_scale_ = 1.0;
   BasebandPlan bb_{};
   std::vector<float> splat_a_; ///< stage-1 rows (Q+1) x 2 taps1: (Re g, Im g) interleaved
