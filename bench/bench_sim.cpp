@@ -78,7 +78,7 @@ void BM_RfFrameSynthesis(benchmark::State& state) {
     benchmark::DoNotOptimize(ok);
     benchmark::DoNotOptimize(frame.data.data());
   }
-  state.counters["scatterers"] = static_cast<double>(sim.scatterers().size());
+  state.counters["scatterers"] = static_cast<double>(sim.last_frame_scatterers());
 }
 BENCHMARK(BM_RfFrameSynthesis)->Unit(benchmark::kMillisecond);
 
@@ -107,7 +107,7 @@ void BM_RfFramePaper(benchmark::State& state) {
     benchmark::DoNotOptimize(ok);
     benchmark::DoNotOptimize(frame.data.data());
   }
-  state.counters["scatterers"] = static_cast<double>(sim.scatterers().size());
+  state.counters["scatterers"] = static_cast<double>(sim.last_frame_scatterers());
 }
 BENCHMARK(BM_RfFramePaper)->Unit(benchmark::kMillisecond);
 

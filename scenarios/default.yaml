@@ -34,7 +34,7 @@ rf:
   snr_db: 30
   snr_reference_depth_m: 0.05
   scatterers_per_cell: 10
-  slab_half_thickness_m: 0.005
+  lateral_margin_m: 0.005
   signal_rms_counts: 1500
   frame_rate_hz: 40
   seed: 20261213

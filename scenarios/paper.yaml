@@ -39,7 +39,7 @@ rf:
   center_frequency_hz: 4.5e6
   fractional_bandwidth: 0.6
   snr_db: 30
-  slab_half_thickness_m: 0.006   # teleoperation moves the plane by at most 3 mm in elevation
+  lateral_margin_m: 0.006        # scatterers beyond the initial sector, for lateral probe motion
   frame_rate_hz: 40
   seed: 20261213
 

@@ -41,6 +41,45 @@ TEST(Metrics, BiasAndRmseAgainstTruth) {
   EXPECT_DOUBLE_EQ(r.rmse, std::sqrt((0.0 + 1.0 + 9.0) / 3.0));
 }
 
+/// A non-uniform truth (a depth gradient in the background, a soft-strain
+/// block as the stiff target) on a 24 x 60 grid.
+io::FloatMap gradient_truth() {
+  io::FloatMap t(io::ProbeGeometry{}, 24, 60);
+  for (int u = 0; u < t.lines; ++u) {
+    for (int v = 0; v < t.samples; ++v) {
+      const bool target = u >= 8 && u < 16 && v >= 20 && v < 40;
+      t.at(u, v) = target ? 0.003f : static_cast<float>(0.008 + 0.004 * v / t.samples);
+    }
+  }
+  return t;
+}
+
+TEST(Metrics, NormalisedRmsErrorAndTheTruthsOwnContrast) {
+  const io::FloatMap truth = gradient_truth();
+  // The estimate equal to the truth: no error, and its SNRe/CNR are the truth's own.
+  const TruthComparison same = compare_to_truth(truth, truth, 2.0);
+  EXPECT_DOUBLE_EQ(same.nrmse, 0.0);
+  EXPECT_DOUBLE_EQ(same.snre, same.truth_snre);
+  EXPECT_DOUBLE_EQ(same.cnr_db, same.truth_cnr_db);
+  // The gradient alone limits the background's SNRe (mean / SD of the truth):
+  // finite, not the infinity of a uniform field.
+  EXPECT_GT(same.truth_snre, 5.0);
+  EXPECT_LT(same.truth_snre, 20.0);
+  // An alternating error of 0.0005: RMS error 0.0005, over the truth's RMS.
+  io::FloatMap est = truth;
+  double truth_sq = 0.0;
+  for (std::size_t k = 0; k < est.data.size(); ++k) {
+    est.data[k] += (k % 2 == 0 ? 0.0005f : -0.0005f);
+    truth_sq += static_cast<double>(truth.data[k]) * truth.data[k];
+  }
+  const TruthComparison c = compare_to_truth(est, truth, 2.0);
+  const double truth_rms = std::sqrt(truth_sq / static_cast<double>(truth.data.size()));
+  EXPECT_NEAR(c.nrmse, 0.0005 / truth_rms, 1e-5);
+  EXPECT_DOUBLE_EQ(c.truth_snre, same.truth_snre); // the truth's figures do not depend on the estimate
+  EXPECT_DOUBLE_EQ(c.truth_cnr_db, same.truth_cnr_db);
+  EXPECT_LT(c.cnr_db, c.truth_cnr_db); // the error adds variance to both regions
+}
+
 TEST(Metrics, SizeMismatchThrows) {
   const std::vector<float> v{1, 2};
   const std::vector<std::uint8_t> m{1};

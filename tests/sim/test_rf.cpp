@@ -7,6 +7,7 @@
 #include <cmath>
 #include <complex>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include <fftw3.h>
@@ -93,7 +94,7 @@ TEST(Rf, FullyDevelopedSpeckleHasRayleighEnvelopeSnr) {
   const double sd = std::sqrt(sum2 / n - mean * mean);
   const double snr = mean / sd;
   std::printf("envelope SNR %.3f (Rayleigh sqrt(pi/(4-pi)) = 1.913), %zu scatterers\n", snr,
-              sim.scatterers().size());
+              sim.last_frame_scatterers());
   EXPECT_NEAR(snr, std::sqrt(M_PI / (4.0 - M_PI)), 0.10);
   // The int16 scale hits the requested speckle RMS (RF RMS =
   // signal_rms_counts).
@@ -395,6 +396,76 @@ TEST(Rf, FramesAreDeterministicForASeed) {
   }
 }
 
+/// Envelope SNR and RF RMS over the central lines, samples 400-2200.
+std::pair<double, double> speckle_stats(const io::RfFrame& f) {
+  double sum = 0.0, sum2 = 0.0, rf2 = 0.0, n = 0.0;
+  for (int u = 6; u < f.lines - 6; ++u) {
+    const auto e = envelope(f.line(u));
+    for (int v = 400; v < 2200; ++v) {
+      sum += e[static_cast<std::size_t>(v)];
+      sum2 += e[static_cast<std::size_t>(v)] * e[static_cast<std::size_t>(v)];
+      rf2 += static_cast<double>(f.at(u, v)) * f.at(u, v);
+      n += 1.0;
+    }
+  }
+  const double mean = sum / n;
+  return {mean / std::sqrt(sum2 / n - mean * mean), std::sqrt(rf2 / n)};
+}
+
+double correlation(const io::RfFrame& a, const io::RfFrame& b) {
+  double ab = 0.0, aa = 0.0, bb = 0.0;
+  for (int u = 6; u < a.lines - 6; ++u) {
+    for (int v = 400; v < 2200; ++v) {
+      ab += static_cast<double>(a.at(u, v)) * b.at(u, v);
+      aa += static_cast<double>(a.at(u, v)) * a.at(u, v);
+      bb += static_cast<double>(b.at(u, v)) * b.at(u, v);
+    }
+  }
+  return ab / std::sqrt(aa * bb);
+}
+
+TEST(Rf, ScatterersFollowTheProbeInElevationAndStayTheSameTissue) {
+  const Scenario sc = small_scenario();
+  RfSimulator sim(sc);
+  const io::RfFrame at0 = synth(sim, probe_at(0.0, 0.0, 0.0));
+  // 8 mm out of the initial plane (beyond any fixed slab): fully developed
+  // speckle at the requested RMS.
+  const io::RfFrame at8 = synth(sim, probe_at(0.0, 0.0, 0.008));
+  const auto [snr8, rms8] = speckle_stats(at8);
+  std::printf("8 mm in elevation: envelope SNR %.3f, RF RMS %.0f counts, %zu scatterers\n", snr8, rms8,
+              sim.last_frame_scatterers());
+  EXPECT_NEAR(snr8, std::sqrt(M_PI / (4.0 - M_PI)), 0.10);
+  EXPECT_NEAR(rms8, sc.rf.signal_rms_counts, 0.1 * sc.rf.signal_rms_counts);
+  EXPECT_LT(std::abs(correlation(at0, at8)), 0.05); // other tissue
+  // 1 mm: partial decorrelation as the elevation beam predicts, exp(-δ²/(4σ²)).
+  const double sigma_e = sc.rf.elevation_fwhm_m / (2.0 * std::sqrt(2.0 * std::log(2.0)));
+  for (const double z0 : {0.0, 0.008}) {
+    const io::RfFrame a = synth(sim, probe_at(0.0, 0.0, z0));
+    const io::RfFrame b = synth(sim, probe_at(0.0, 0.0, z0 + 0.001));
+    const double rho = correlation(a, b);
+    const double expected = std::exp(-0.001 * 0.001 / (4.0 * sigma_e * sigma_e));
+    std::printf("1 mm step at %.0f mm: correlation %.3f, expected %.3f\n", z0 * 1e3, rho, expected);
+    EXPECT_NEAR(rho, expected, 0.05);
+  }
+  // Far away (the pool evicts the cells of the initial plane), then back:
+  // the same tissue, the same RF.
+  const long realised = sim.cells_realised();
+  for (int i = 1; i <= 4; ++i) {
+    (void)synth(sim, probe_at(0.0, 0.0, 0.008 * i + 0.03));
+  }
+  const io::RfFrame back = synth(sim, probe_at(0.0, 0.0, 0.0));
+  EXPECT_GT(sim.cells_realised() - realised, static_cast<long>(sim.cell_slots())); // so the initial cells were evicted
+  EXPECT_EQ(back.data, at0.data);
+  EXPECT_EQ(sim.cells_dropped(), 0);
+  // A cell's content depends only on (seed, cell), not on history.
+  RfSimulator fresh(sc);
+  const Scatterers c1 = sim.cell_scatterers(3);
+  const Scatterers c2 = fresh.cell_scatterers(3);
+  EXPECT_GT(c1.size(), 1000u);
+  EXPECT_EQ(c1.x_m, c2.x_m);
+  EXPECT_EQ(c1.amplitude, c2.amplitude);
+}
+
 TEST(Rf, SynthesisDoesNotAllocate) {
   const Scenario sc = small_scenario();
   ContactSolution s;
@@ -404,6 +475,11 @@ TEST(Rf, SynthesisDoesNotAllocate) {
   test::AllocationCounter c;
   for (int i = 0; i < 3; ++i) {
     EXPECT_TRUE(sim.synthesize(s, probe_at(0.0, 0.001 * i), 0.025 * i, static_cast<std::uint64_t>(i + 1), f));
+  }
+  // Moving in elevation realises new cells of the field: into the pool.
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_TRUE(sim.synthesize(s, probe_at(0.0, 0.001, 0.004 * (i + 1)), 0.1 + 0.025 * i,
+                               static_cast<std::uint64_t>(i + 4), f));
   }
   EXPECT_EQ(c.count(), 0u);
   io::RfFrame wrong(f.geometry, 8, 8);

@@ -171,6 +171,17 @@ TruthComparison compare_to_truth(const io::FloatMap& strain, const io::FloatMap&
   c.cnr_db = rt.count > 0 ? cnr_db(rb, rt) : nan;
   c.strain_ratio = rt.count > 0 ? strain_ratio(rb, rt) : nan;
   c.truth_ratio = tt.count > 0 ? strain_ratio(tb, tt) : nan;
+  // RMS of the truth over the points the error was taken on.
+  double truth_sq = 0.0;
+  for (std::size_t k = 0; k < tvals.size(); ++k) {
+    if (all[k] != 0 && std::isfinite(strain.data[k]) && std::isfinite(tvals[k])) {
+      truth_sq += static_cast<double>(tvals[k]) * static_cast<double>(tvals[k]);
+    }
+  }
+  const double truth_rms = std::sqrt(truth_sq / static_cast<double>(err.count));
+  c.nrmse = truth_rms > 0.0 ? err.rmse / truth_rms : nan;
+  c.truth_snre = snre(tb);
+  c.truth_cnr_db = tt.count > 0 ? cnr_db(tb, tt) : nan;
   return c;
 }
 

@@ -367,6 +367,9 @@ void write_summary_json(const fs::path& file, const SessionMetrics& m, const Rep
   j["cnr_db"] = num(d.cnr_db);
   j["strain_bias"] = num(d.strain_bias);
   j["strain_rmse"] = num(d.strain_rmse);
+  j["strain_nrmse"] = num(d.strain_nrmse);
+  j["truth_snre"] = num(d.truth_snre);
+  j["truth_cnr_db"] = num(d.truth_cnr_db);
   j["elasto_frames_scored"] = d.elasto_frames_scored;
   j["elasto_ms_per_frame"] = num(d.elasto_ms_per_frame);
   j["rf_frames"] = d.rf_frames;
@@ -504,9 +507,10 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
   line(fmt::format("Against the simulator's true strain over {} scored frames ({} RF frames in all):",
                    d.elasto_frames_scored, d.rf_frames));
   line("");
-  line(fmt::format("- SNRe: {}", md(d.snre)));
-  line(fmt::format("- CNRe: {} dB", md(d.cnr_db)));
+  line(fmt::format("- SNRe: {} (the true strain's own: {})", md(d.snre), md(d.truth_snre)));
+  line(fmt::format("- CNRe: {} dB (the true strain's own: {} dB)", md(d.cnr_db), md(d.truth_cnr_db)));
   line(fmt::format("- strain bias: {}, strain RMSE: {}", md(d.strain_bias), md(d.strain_rmse)));
+  line(fmt::format("- normalised RMS error, RMS(estimate - truth) / RMS(truth): {}", md(d.strain_nrmse)));
   line(fmt::format("- elastography time: {} ms per frame", md(d.elasto_ms_per_frame)));
   line("");
 

@@ -55,6 +55,11 @@ struct ReportData {
   double cnr_db = 0.0;
   double strain_bias = 0.0;
   double strain_rmse = 0.0;
+  /// mean over the scored frames of RMS(estimate - truth) / RMS(truth)
+  /// (elasto::TruthComparison::nrmse)
+  double strain_nrmse = 0.0;
+  double truth_snre = 0.0;   ///< the truth's own SNRe (background), beside snre
+  double truth_cnr_db = 0.0; ///< the truth's own CNR, beside cnr_db (same frames)
   int elasto_frames_scored = 0;
   double elasto_ms_per_frame = 0.0;
   int rf_frames = 0;
@@ -72,6 +77,7 @@ struct ReportData {
 /// (objects by phase name, null for a phase without sample),
 /// teleop_convergence_s (list, null = did not converge), haptic_max_sd_N,
 /// haptic_max_sd_position, haptic_complete_repetitions, snre, cnr_db,
+/// strain_nrmse, truth_snre, truth_cnr_db,
 /// realtime_factor, the ReportData fields under their own names, and the
 /// paper's reference values (paper_*). Every NaN/inf is written as null.
 void write_summary_json(const std::filesystem::path& file, const SessionMetrics& m, const ReportData& d);

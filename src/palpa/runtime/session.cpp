@@ -222,7 +222,8 @@ struct FrameInfo {
 /// Running means of the elastogram quality against the truth.
 struct ElastoScore {
   double snre_sum = 0.0, cnr_sum = 0.0, bias_sum = 0.0, rmse_sum = 0.0;
-  int n = 0, n_cnr = 0;
+  double nrmse_sum = 0.0, truth_snre_sum = 0.0, truth_cnr_sum = 0.0;
+  int n = 0, n_cnr = 0, n_nrmse = 0, n_truth_snre = 0, n_truth_cnr = 0;
   double ms_sum = 0.0;
   int frames = 0;
 };
@@ -629,6 +630,14 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
           score.cnr_sum += c.cnr_db;
           ++score.n_cnr;
         }
+        // The truth's own figures and the normalised error (issue 13 item 4).
+        const auto add = [](double v, double& sum, int& count) {
+          sum += std::isfinite(v) ? v : 0.0;
+          count += std::isfinite(v) ? 1 : 0;
+        };
+        add(c.nrmse, score.nrmse_sum, score.n_nrmse);
+        add(c.truth_snre, score.truth_snre_sum, score.n_truth_snre);
+        add(c.truth_cnr_db, score.truth_cnr_sum, score.n_truth_cnr);
       } catch (const std::invalid_argument&) {
         // No grid point on the truth (probe out of the phantom): not scored.
       }
@@ -1284,6 +1293,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.cnr_db = score.n_cnr > 0 ? score.cnr_sum / score.n_cnr : kNaN;
   d.strain_bias = score.n > 0 ? score.bias_sum / score.n : kNaN;
   d.strain_rmse = score.n > 0 ? score.rmse_sum / score.n : kNaN;
+  d.strain_nrmse = score.n_nrmse > 0 ? score.nrmse_sum / score.n_nrmse : kNaN;
+  d.truth_snre = score.n_truth_snre > 0 ? score.truth_snre_sum / score.n_truth_snre : kNaN;
+  d.truth_cnr_db = score.n_truth_cnr > 0 ? score.truth_cnr_sum / score.n_truth_cnr : kNaN;
   d.elasto_frames_scored = score.n;
   d.elasto_ms_per_frame = score.frames > 0 ? score.ms_sum / score.frames : kNaN;
   d.rf_frames = rf_frames;

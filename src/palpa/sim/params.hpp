@@ -53,7 +53,7 @@ struct RfParams {
   double snr_db = 30.0;                 ///< signal RMS / noise RMS at snr_reference_depth_m
   double snr_reference_depth_m = 0.05;  ///< depth where snr_db holds (noise grows with TGC below)
   double scatterers_per_cell = 10.0;    ///< per resolution cell (axial x lateral x elevation FWHM)
-  double slab_half_thickness_m = 0.005; ///< scatterers for |elevation| <= this around the plane
+  double lateral_margin_m = 0.005;      ///< scatterers this far beyond the initial sector, in-plane
   double signal_rms_counts = 1500.0;    ///< int16 scale: speckle RMS after TGC, counts
   double frame_rate_hz = 40.0;          ///< capped by ProbeParams::max_frame_rate_hz()
   double pulse_support_sigmas = 3.5;    ///< FIR half-length in envelope sigmas

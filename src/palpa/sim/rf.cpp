@@ -379,83 +379,160 @@ io::ProbeGeometry probe_geometry(const ProbeParams& probe, const RfParams& rf) {
   return g;
 }
 
-Scatterers make_scatterers(const Scenario& sc) {
-  const ProbeParams& pr = sc.probe;
-  const RfParams& rf = sc.rf;
-  const PulseShape pulse = pulse_shape(rf, pr.sound_speed_m_per_s);
-  const Eigen::Isometry3d ph_M_cp0 = initial_pose(sc);
-  const CrossSection sec = section_for(sc.phantom, ph_M_cp0);
-  // Density: scatterers_per_cell per resolution cell (FWHM box).
-  const double cell_m3 = pulse.axial_fwhm_m * rf.lateral_fwhm_m * rf.elevation_fwhm_m;
-  double max_ratio = 1.0;
-  for (const auto& inc : sc.phantom.inclusions) {
-    max_ratio = std::max(max_ratio, inc.scatterer_density_ratio);
+namespace {
+/// splitmix64 of (seed, cell): the seed of one elevation cell's generator.
+std::uint64_t cell_seed(std::uint64_t seed, int cell) noexcept {
+  std::uint64_t st = seed ^ (0xC311ULL << 48) ^ static_cast<std::uint64_t>(static_cast<std::int64_t>(cell));
+  (void)splitmix64(st);
+  return splitmix64(st);
+}
+} // namespace
+
+void RfSimulator::plan_field() {
+  const ProbeParams& pr = sc_.probe;
+  const RfParams& rf = sc_.rf;
+  FieldRegion& f = field_;
+  const CrossSection sec = section_for(sc_.phantom, initial_pose(sc_));
+  f.ph_M_pl0 = sec.ph_M_pl;
+  // Density: scatterers_per_cell per resolution cell (FWHM box), at the
+  // densest region's ratio (thinned to each region's density).
+  const double cell_m3 = pulse_.axial_fwhm_m * rf.lateral_fwhm_m * rf.elevation_fwhm_m;
+  f.max_ratio = 1.0;
+  for (const auto& inc : sc_.phantom.inclusions) {
+    f.max_ratio = std::max(f.max_ratio, inc.scatterer_density_ratio);
   }
-  const double rho = rf.scatterers_per_cell / cell_m3 * max_ratio;
-  // Generation box in the initial section frame: the image sector plus a
-  // margin of one slab half-thickness for later lateral probe motion.
-  const double r0 = pr.radius_m;
-  const double depth = pr.depth_m();
-  const double margin = rf.slab_half_thickness_m + beam_cutoff_sigmas * sigma_of_fwhm(rf.lateral_fwhm_m);
-  const double half_angle = std::min(pr.half_aperture_rad(), 0.5 * M_PI);
-  const double x_reach = (r0 + depth) * std::sin(half_angle) + margin;
-  const double x_lo = std::max(sec.x_min_m, -x_reach);
-  const double x_hi = std::min(sec.x_max_m, x_reach);
-  const double y_hi = std::min(sc.phantom.size_m.y(), depth + margin);
-  const double z_half = rf.slab_half_thickness_m;
-  const double volume = (x_hi - x_lo) * y_hi * 2.0 * z_half;
-  std::mt19937_64 gen(rf.seed);
-  std::poisson_distribution<long long> count(rho * volume);
-  const long long n = count(gen);
-  std::uniform_real_distribution<double> ux(x_lo, x_hi);
-  std::uniform_real_distribution<double> uy(0.0, y_hi);
-  std::uniform_real_distribution<double> uz(-z_half, z_half);
+  f.rho = rf.scatterers_per_cell / cell_m3 * f.max_ratio;
+  // In-plane generation region (initial section frame): the image sector
+  // plus a margin for later lateral probe motion.
+  f.r0 = pr.radius_m;
+  f.depth = pr.depth_m();
+  f.margin = rf.lateral_margin_m + beam_cutoff_sigmas * sigma_of_fwhm(rf.lateral_fwhm_m);
+  f.half_angle = std::min(pr.half_aperture_rad(), 0.5 * M_PI);
+  const double x_reach = (f.r0 + f.depth) * std::sin(f.half_angle) + f.margin;
+  f.x_lo = std::max(sec.x_min_m, -x_reach);
+  f.x_hi = std::min(sec.x_max_m, x_reach);
+  f.y_hi = std::min(sc_.phantom.size_m.y(), f.depth + f.margin);
+  f.mean_per_cell = f.rho * (f.x_hi - f.x_lo) * f.y_hi * kElevationCell_m;
+  // Cells the phantom spans in the initial section frame's elevation.
+  const Eigen::Isometry3d pl0_M_ph = f.ph_M_pl0.inverse();
+  double z_lo = std::numeric_limits<double>::infinity();
+  double z_hi = -z_lo;
+  const Eigen::Vector3d& size = sc_.phantom.size_m;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d corner((c & 1) != 0 ? 0.5 * size.x() : -0.5 * size.x(), (c & 2) != 0 ? size.y() : 0.0,
+                                 (c & 4) != 0 ? 0.5 * size.z() : -0.5 * size.z());
+    const double z = (pl0_M_ph * corner).z();
+    z_lo = std::min(z_lo, z);
+    z_hi = std::max(z_hi, z);
+  }
+  f.cell_lo = static_cast<int>(std::floor(z_lo / kElevationCell_m));
+  f.cell_hi = static_cast<int>(std::floor(z_hi / kElevationCell_m)) + 1;
+  // Pool: twice the cells an untilted elevation beam reaches (±2.5 σ_e, the
+  // deformation margin, one cell of rounding each side), at least 24.
+  const double cut_e = beam_cutoff_sigmas * sigma_of_fwhm(rf.elevation_fwhm_m);
+  const int reach = static_cast<int>(std::ceil(2.0 * cut_e / kElevationCell_m)) + 3;
+  slots_ = std::max(24, 2 * reach);
+  slot_capacity_ = static_cast<int>(std::ceil(f.mean_per_cell + 10.0 * std::sqrt(f.mean_per_cell) + 16.0));
+  const auto pool = static_cast<std::size_t>(slots_) * static_cast<std::size_t>(slot_capacity_);
+  for (auto* v : {&pool_x_, &pool_y_, &pool_z_, &pool_a_}) {
+    v->assign(pool, 0.0f);
+  }
+  slot_cell_.assign(static_cast<std::size_t>(slots_), std::numeric_limits<int>::min());
+  slot_count_.assign(static_cast<std::size_t>(slots_), 0);
+  slot_stamp_.assign(static_cast<std::size_t>(slots_), 0);
+  frame_slots_.assign(static_cast<std::size_t>(slots_), 0);
+  sort_key_.assign(static_cast<std::size_t>(slot_capacity_), 0.0);
+  sort_index_.assign(static_cast<std::size_t>(slot_capacity_), 0);
+  sort_tmp_.assign(static_cast<std::size_t>(slot_capacity_), 0.0f);
+}
+
+void RfSimulator::realise_cell(int cell, int slot) noexcept {
+  const FieldRegion& f = field_;
+  const ProbeParams& pr = sc_.probe;
+  std::mt19937_64 gen(cell_seed(sc_.rf.seed, cell));
+  std::poisson_distribution<long long> count(f.mean_per_cell);
+  const long long drawn = std::min<long long>(count(gen), slot_capacity_);
+  std::uniform_real_distribution<double> ux(f.x_lo, f.x_hi);
+  std::uniform_real_distribution<double> uy(0.0, f.y_hi);
+  std::uniform_real_distribution<double> uz(cell * kElevationCell_m, (cell + 1) * kElevationCell_m);
   std::uniform_real_distribution<double> keep(0.0, 1.0);
   std::bernoulli_distribution sign(0.5);
-  struct Item {
-    double key;
-    Eigen::Vector3d p_ph;
-    double a;
-  };
-  std::vector<Item> items;
-  items.reserve(static_cast<std::size_t>(n));
-  for (long long i = 0; i < n; ++i) {
+  const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_);
+  int n = 0;
+  for (long long i = 0; i < drawn; ++i) {
     const Eigen::Vector3d p_pl(ux(gen), uy(gen), uz(gen));
     const double u_keep = keep(gen);
     const double a = sign(gen) ? 1.0 : -1.0; // unit magnitude, random sign
     // Inside the sector (+ margin) of the initial probe pose?
-    const double yc = p_pl.y() + r0;
+    const double yc = p_pl.y() + f.r0;
     const double r = std::hypot(p_pl.x(), yc);
     const double th = std::atan2(p_pl.x(), yc);
-    if (r > r0 + depth + margin || std::abs(th) > half_angle + margin / r) {
+    if (r > f.r0 + f.depth + f.margin || std::abs(th) > f.half_angle + f.margin / r) {
       continue;
     }
-    const Eigen::Vector3d p_ph = sec.ph_M_pl * p_pl;
-    if (!sc.phantom.inside(p_ph)) {
+    const Eigen::Vector3d p_ph = f.ph_M_pl0 * p_pl;
+    if (!sc_.phantom.inside(p_ph)) {
       continue;
     }
-    const int k = sc.phantom.region(p_ph);
+    const int k = sc_.phantom.region(p_ph);
     const double dens =
-        k < 0 ? 1.0 : sc.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_density_ratio;
+        k < 0 ? 1.0 : sc_.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_density_ratio;
     const double ampl =
-        k < 0 ? 1.0 : sc.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_amplitude_ratio;
-    if (u_keep >= dens / max_ratio) { // thinning to the region's density
+        k < 0 ? 1.0 : sc_.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_amplitude_ratio;
+    if (u_keep >= dens / f.max_ratio) { // thinning to the region's density
       continue;
     }
+    const auto at = base + static_cast<std::size_t>(n);
+    pool_x_[at] = static_cast<float>(p_ph.x());
+    pool_y_[at] = static_cast<float>(p_ph.y());
+    pool_z_[at] = static_cast<float>(p_ph.z());
+    pool_a_[at] = static_cast<float>(a * ampl);
     // Sort key: scan line, then range, so a frame walks memory in order.
-    const double line = std::floor(th / pr.line_pitch_rad);
-    items.push_back({line * 10.0 + r, p_ph, a * ampl});
+    sort_key_[static_cast<std::size_t>(n)] = std::floor(th / pr.line_pitch_rad) * 10.0 + r;
+    sort_index_[static_cast<std::size_t>(n)] = static_cast<std::uint32_t>(n);
+    ++n;
   }
-  std::sort(items.begin(), items.end(), [](const Item& a, const Item& b) { return a.key < b.key; });
-  Scatterers s;
-  s.x_m.reserve(items.size());
-  s.y_m.reserve(items.size());
-  s.z_m.reserve(items.size());
-  s.amplitude.reserve(items.size());
-  for (const auto& it : items) {
-    s.push_back(it.p_ph, it.a);
+  const auto idx_end = sort_index_.begin() + n;
+  std::sort(sort_index_.begin(), idx_end, [this](std::uint32_t a, std::uint32_t b) {
+    return sort_key_[a] < sort_key_[b] || (sort_key_[a] == sort_key_[b] && a < b);
+  });
+  for (auto* v : {&pool_x_, &pool_y_, &pool_z_, &pool_a_}) {
+    for (int i = 0; i < n; ++i) {
+      sort_tmp_[static_cast<std::size_t>(i)] = (*v)[base + sort_index_[static_cast<std::size_t>(i)]];
+    }
+    std::copy_n(sort_tmp_.begin(), n, v->begin() + static_cast<std::ptrdiff_t>(base));
   }
-  return s;
+  slot_cell_[static_cast<std::size_t>(slot)] = cell;
+  slot_count_[static_cast<std::size_t>(slot)] = n;
+  ++cells_realised_;
+}
+
+int RfSimulator::slot_for(int cell) noexcept {
+  int victim = 0;
+  for (int s = 0; s < slots_; ++s) {
+    const auto su = static_cast<std::size_t>(s);
+    if (slot_cell_[su] == cell) {
+      slot_stamp_[su] = frame_counter_;
+      return s;
+    }
+    if (slot_stamp_[su] < slot_stamp_[static_cast<std::size_t>(victim)]) {
+      victim = s; // least recently used (never one of this frame: stamps are < frame_counter_)
+    }
+  }
+  realise_cell(cell, victim);
+  slot_stamp_[static_cast<std::size_t>(victim)] = frame_counter_;
+  return victim;
+}
+
+Scatterers RfSimulator::cell_scatterers(int cell) {
+  const int slot = slot_for(cell);
+  const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_);
+  Scatterers out;
+  for (int i = 0; i < slot_count_[static_cast<std::size_t>(slot)]; ++i) {
+    const std::size_t at = base + static_cast<std::size_t>(i);
+    out.push_back(Eigen::Vector3d(pool_x_[at], pool_y_[at], pool_z_[at]), pool_a_[at]);
+  }
+  return out;
 }
 
 RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
@@ -540,8 +617,8 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   const Mesh big = make_mesh(0.0, diag, sc_.phantom.size_m.y(), sc_.fem.element_size_m);
   u_nodes_ = Eigen::VectorXd::Zero(Eigen::Index{2} * (big.nx + 2) * (big.ny + 2));
   u_nodes_f_.assign(static_cast<std::size_t>(u_nodes_.size()), 0.0f);
-  pl0_M_ph_ = section_for(sc_.phantom, initial_pose(sc_)).ph_M_pl.inverse();
-  set_scatterers(make_scatterers(sc_));
+  plan_field();
+  pl0_M_ph_ = field_.ph_M_pl0.inverse();
 }
 
 void RfSimulator::set_scatterers(Scatterers s) {
@@ -575,6 +652,7 @@ void RfSimulator::set_scatterers(Scatterers s) {
   }
   std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
   scat_ = std::move(sorted);
+  explicit_ = true;
 }
 
 io::RfFrame RfSimulator::make_frame() const {
@@ -673,59 +751,85 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   // |x| <= X, -R <= y <= depth + reach, |z| <= cut_e in cp, expressed in the
   // initial section frame, plus the largest in-plane displacement where the
   // section is not parallel to it.
-  std::size_t first_scatterer = 0;
-  std::size_t n = 0;
-  if (scat_.size() > 0) {
-    float u_max = 0.0f;
-    for (int i = 0; i < dofs; ++i) {
-      u_max = std::max(u_max, std::abs(u_nodes_f_[static_cast<std::size_t>(i)]));
+  // The elevation cells the beam can reach: the corners of the box
+  // |x| <= X, -R <= y <= depth + reach, |z| <= cut_e in cp, expressed in the
+  // initial section frame, plus the largest in-plane displacement where the
+  // section is not parallel to it.
+  ++frame_counter_;
+  float u_max = 0.0f;
+  for (int i = 0; i < dofs; ++i) {
+    u_max = std::max(u_max, std::abs(u_nodes_f_[static_cast<std::size_t>(i)]));
+  }
+  const Eigen::Isometry3d pl0_M_cp = pl0_M_ph_ * ph_M_cp;
+  const Eigen::Matrix3d pl0_R_pl = (pl0_M_ph_ * ph_M_pl).linear();
+  const double reach_m = pr.depth_m() + static_cast<double>(bb_.reach_samples) / samples_per_m;
+  const double x_box = pr.radius_m + reach_m;
+  double z_lo = std::numeric_limits<double>::infinity();
+  double z_hi = -z_lo;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d corner((c & 1) != 0 ? x_box : -x_box, (c & 2) != 0 ? reach_m : -pr.radius_m,
+                                 (c & 4) != 0 ? cut_e : -cut_e);
+    const double z = (pl0_M_cp * corner).z();
+    z_lo = std::min(z_lo, z);
+    z_hi = std::max(z_hi, z);
+  }
+  const double margin = u_max * pl0_R_pl.row(2).head<2>().norm();
+  int c_lo = static_cast<int>(std::floor((z_lo - margin) / kElevationCell_m));
+  int c_hi = static_cast<int>(std::floor((z_hi + margin) / kElevationCell_m)) + 1; // exclusive
+
+  // Phases A-C over `count` scatterers (phantom frame, amplitude).
+  std::size_t processed = 0;
+  const auto process = [&](const float* sx, const float* sy, const float* sz, const float* sa, std::size_t count) {
+    processed += count;
+    for (std::size_t off = 0; off < count; off += block_) {
+      const int m = static_cast<int>(std::min<std::size_t>(block_, count - off));
+      float* tx = b_x_.data();
+      float* ty = b_y_.data();
+      float* tz = b_z_.data();
+      // Phase A (gathers): deformed scatterer in the probe frame.
+      to_probe_frame(m, ap, sx + off, sy + off, sz + off, un, tx, ty, tz);
+      // Phase B (element-wise, auto-vectorised): echo bin, phase, lateral span, weights.
+      echo_geometry(m, bp, tx, ty, tz, sa + off, b_are_.data(), b_aim_.data(), b_w0_.data(), b_r0_.data(),
+                    b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(), b_khi_.data());
+      // Phase C (stage 1): splat into the baseband bins of every line reached.
+      if (bb_.taps1 == 8) {
+        splat_block8(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
+                     b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
+                     b_khi_.data(), beta_.data());
+      } else {
+        splat_block16(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
+                      b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
+                      b_khi_.data(), beta_.data());
+      }
     }
-    const Eigen::Isometry3d pl0_M_cp = pl0_M_ph_ * ph_M_cp;
-    const Eigen::Matrix3d pl0_R_pl = (pl0_M_ph_ * ph_M_pl).linear();
-    const double reach_m = pr.depth_m() + static_cast<double>(bb_.reach_samples) / samples_per_m;
-    const double x_box = pr.radius_m + reach_m;
-    double z_lo = std::numeric_limits<double>::infinity();
-    double z_hi = -z_lo;
-    for (int c = 0; c < 8; ++c) {
-      const Eigen::Vector3d corner((c & 1) != 0 ? x_box : -x_box, (c & 2) != 0 ? reach_m : -pr.radius_m,
-                                   (c & 4) != 0 ? cut_e : -cut_e);
-      const double z = (pl0_M_cp * corner).z();
-      z_lo = std::min(z_lo, z);
-      z_hi = std::max(z_hi, z);
-    }
-    const double margin = u_max * pl0_R_pl.row(2).head<2>().norm();
+  };
+  if (explicit_) {
     const auto cells = static_cast<int>(cell_start_.size()) - 1;
-    const int c_lo = std::clamp(static_cast<int>(std::floor((z_lo - margin) / kElevationCell_m)) - cell_first_, 0,
-                                cells);
-    const int c_hi = std::clamp(static_cast<int>(std::floor((z_hi + margin) / kElevationCell_m)) - cell_first_ + 1,
-                                0, cells);
-    first_scatterer = cell_start_[static_cast<std::size_t>(c_lo)];
-    n = cell_start_[static_cast<std::size_t>(std::max(c_lo, c_hi))] - first_scatterer;
-  }
-  for (std::size_t off = 0; off < n; off += block_) {
-    const std::size_t start = first_scatterer + off;
-    const int m = static_cast<int>(std::min<std::size_t>(block_, n - off));
-    float* tx = b_x_.data();
-    float* ty = b_y_.data();
-    float* tz = b_z_.data();
-    // Phase A (gathers): deformed scatterer in the probe frame.
-    to_probe_frame(m, ap, scat_.x_m.data() + start, scat_.y_m.data() + start, scat_.z_m.data() + start, un,
-                   tx, ty, tz);
-    // Phase B (element-wise, auto-vectorised): echo bin, phase, lateral span, weights.
-    echo_geometry(m, bp, tx, ty, tz, scat_.amplitude.data() + start, b_are_.data(), b_aim_.data(),
-                  b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
-                  b_khi_.data());
-    // Phase C (stage 1): splat into the baseband bins of every line reached.
-    if (bb_.taps1 == 8) {
-      splat_block8(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
-                   b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
-                   b_khi_.data(), beta_.data());
-    } else {
-      splat_block16(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
-                    b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
-                    b_khi_.data(), beta_.data());
+    const int e_lo = std::clamp(c_lo - cell_first_, 0, cells);
+    const int e_hi = std::clamp(c_hi - cell_first_, e_lo, cells);
+    const std::size_t first = cell_start_[static_cast<std::size_t>(e_lo)];
+    const std::size_t count = cell_start_[static_cast<std::size_t>(e_hi)] - first;
+    process(scat_.x_m.data() + first, scat_.y_m.data() + first, scat_.z_m.data() + first,
+            scat_.amplitude.data() + first, count);
+  } else {
+    // The field: cells inside the phantom, at most the pool's size (a beam
+    // tilted so far that it needs more keeps the central ones, counted).
+    c_lo = std::max(c_lo, field_.cell_lo);
+    c_hi = std::max(c_lo, std::min(c_hi, field_.cell_hi));
+    if (c_hi - c_lo > slots_) {
+      const int extra = c_hi - c_lo - slots_;
+      cells_dropped_ += extra;
+      c_lo += extra / 2;
+      c_hi = c_lo + slots_;
+    }
+    for (int c = c_lo; c < c_hi; ++c) {
+      const int slot = slot_for(c);
+      const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_);
+      process(pool_x_.data() + base, pool_y_.data() + base, pool_z_.data() + base, pool_a_.data() + base,
+              static_cast<std::size_t>(slot_count_[static_cast<std::size_t>(slot)]));
     }
   }
+  last_frame_scatterers_ = processed;
 
   // Per line (stage 2): RF[n] = Σ_j Re{β_j h2(n - t_j)} by output phase,
   // + noise, int16. The noise table holds two frames of N(0,1); a random

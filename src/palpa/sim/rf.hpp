@@ -3,10 +3,9 @@
 /// RF synthesis for the convex probe (issue 3, "Ultrasound RF synthesis"):
 /// a convolution model of pulse-echo imaging over fixed point scatterers.
 ///
-/// Model. Scatterers i (seeded, fixed in the phantom frame, in a slab
-/// |z| <= slab_half_thickness_m around the scenario's initial imaging plane,
-/// density `scatterers_per_cell` per resolution cell, cell = axial x lateral
-/// x elevation FWHM) with amplitudes a_i = ±1 (random sign, unit magnitude:
+/// Model. Scatterers i (seeded, fixed in the phantom frame, density
+/// `scatterers_per_cell` per resolution cell, cell = axial x lateral x
+/// elevation FWHM) with amplitudes a_i = ±1 (random sign, unit magnitude:
 /// at 10 per cell Gaussian amplitudes measured an envelope SNR of 1.80, unit
 /// ones 1.88, against 1.91 for fully developed speckle) scaled by their
 /// region's amplitude ratio (density ratio by thinning). Each frame moves
@@ -23,19 +22,41 @@
 ///   2)),
 /// B the -6 dB fractional bandwidth of the pulse-echo spectrum.
 ///
-/// Limits: scatterers exist only in the slab around the scenario's initial
-/// imaging plane (plus a lateral margin of the same size); a probe moved
-/// further out of plane or sideways images empty tissue (no regeneration).
-/// The beam is the same for every depth (no focus, no apodisation model).
+/// The scatterer field (issue 13 item 4). The tissue is cut into elevation
+/// cells, kElevationCell_m thick along z of the initial section frame pl0
+/// (the scenario's initial imaging plane), each spanning the initial image
+/// sector plus `lateral_margin_m` in-plane. Cell c's scatterers come from a
+/// generator seeded by a hash of (rf.seed, c) alone, so a cell is the same
+/// tissue whenever it is realised. A frame takes the cells its elevation beam
+/// can reach (the corners of the box |z_cp| <= 2.5 σ_e around the image, in
+/// pl0, plus the largest in-plane displacement where the deformed section is
+/// not parallel to pl0); cells are realised lazily into a bounded pool of
+/// cell_slots() slots (least recently used evicted; twice the cells an
+/// untilted beam reaches, at least 24), allocated at construction, so the
+/// probe can move any distance in elevation and come back to the same
+/// speckle. Realising a cell (~60 k scatterers for the paper's phantom)
+/// costs a few ms in the frame that first needs it.
 ///
-/// Method (fast, per the issue's hint). Each scatterer is binned, per line it
-/// reaches, into a complex reflectivity at its nearest sample n0 with the
-/// phase of its fractional delay δ = τ fs - n0, a e^{-i 2π f0 δ / fs}; each
-/// line is then convolved with the complex pulse h[n] = env(n/fs) e^{i 2π f0
-/// n/fs} (direct FIR of ±pulse_support_sigmas σ_t) and the real part kept. The
-/// phase is exact; the envelope is shifted by |δ| <= half a sample (12.5 ns
-/// at 40 MHz, against σ_t ≈ 139 ns).
+/// Limits: in-plane the field covers the initial sector plus
+/// lateral_margin_m (a probe moved further sideways images empty tissue);
+/// a beam tilted so far out of elevation that it needs more cells than the
+/// pool keeps the central ones (cells_dropped()). The beam is the same for
+/// every depth (no focus, no apodisation model).
 ///
+/// Method (issue 16 item 3): synthesis at baseband. The pulse envelope is
+/// split into two Gaussians, env = g1 * g2 up to a constant, σ1 = σ2 = σ/√2
+/// (σ = σ_t fs in samples). Stage 1: each echo adds, on every line it
+/// reaches, a e^{iω0(t_j - s)} g1(t_j - s) into baseband bins t_j = D j - P
+/// (D samples apart; 10 MHz for the default 40 MHz RF), 8 (or 16) taps read
+/// from a table of Q = 32 sub-bin positions; the residual δ of the quantised
+/// position goes into the echo's phase exactly (envelope shift <= D/2Q =
+/// 1/16 sample). Stage 2: RF[n] = Σ_j Re{β_j N g2(n - t_j) e^{iω0(n - t_j)}},
+/// a short complex FIR per output phase n mod D. The cascade reproduces
+/// env(n - s) e^{iω0(n - s)} to the sampling ripple 2 exp(-2π² σ_p² / D²),
+/// σ_p = σ/2, and D is the largest decimation that keeps it under
+/// kBasebandRipple (baseband_plan; D = 4 for the defaults). Test: against
+/// the direct full-rate sum over scatterers (test_rf.cpp).
+
 /// Attenuation and TGC. The round-trip attenuation at f0,
 /// A(depth) = 10^(-α f0 2 depth / 20) with α = 0.5 dB/cm/MHz, is compensated
 /// exactly by the time-gain compensation 1/A(depth), so the echo amplitude
@@ -115,8 +136,6 @@ struct BasebandPlan {
 /// ~1.3 samples or longer than ~3 samples per tap).
 [[nodiscard]] BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse, const ProbeParams& probe);
 
-/// The scenario's seeded scatterers (allocates; deterministic in rf.seed).
-[[nodiscard]] Scatterers make_scatterers(const Scenario& sc);
 
 /// io::ProbeGeometry of the scenario's probe (the RF frame header).
 [[nodiscard]] io::ProbeGeometry probe_geometry(const ProbeParams& probe, const RfParams& rf);
@@ -125,12 +144,22 @@ class RfSimulator {
 public:
   /// Allocates every buffer (the scatterers too); not real-time safe.
   explicit RfSimulator(const Scenario& sc);
-  /// Replaces the scatterers (tests; not real-time safe).
+  /// Replaces the scatterer field by a fixed list (tests; not real-time safe).
   void set_scatterers(Scatterers s);
+  /// The scatterers of elevation cell `cell` of the field (realised if it
+  /// is not resident; tests and diagnostics, allocates).
+  [[nodiscard]] Scatterers cell_scatterers(int cell);
 
   /// An RF frame of the right size and geometry.
   [[nodiscard]] io::RfFrame make_frame() const;
-  [[nodiscard]] const Scatterers& scatterers() const noexcept { return scat_; }
+  /// Scatterers the last frame went through (those of the cells its beam reaches).
+  [[nodiscard]] std::size_t last_frame_scatterers() const noexcept { return last_frame_scatterers_; }
+  /// Field cells realised so far (a cell realised again after its eviction counts again).
+  [[nodiscard]] long cells_realised() const noexcept { return cells_realised_; }
+  /// Cells a beam needed beyond the pool (0 unless the plane is tilted very far out of elevation).
+  [[nodiscard]] long cells_dropped() const noexcept { return cells_dropped_; }
+  /// Pool slots (elevation cells resident at once).
+  [[nodiscard]] int cell_slots() const noexcept { return slots_; }
   /// Speckle RMS in counts the int16 scale aims at
   /// (RfParams::signal_rms_counts).
   [[nodiscard]] double amplitude_scale() const noexcept { return amp_scale_; }
@@ -148,7 +177,36 @@ public:
 private:
   Scenario sc_;
   PulseShape pulse_{};
-  Scatterers scat_; ///< sorted by elevation cell, then (line, range)
+  /// In-plane generation region of the field (initial section frame pl0).
+  struct FieldRegion {
+    Eigen::Isometry3d ph_M_pl0 = Eigen::Isometry3d::Identity();
+    double x_lo = 0, x_hi = 0, y_hi = 0, r0 = 0, depth = 0, margin = 0, half_angle = 0;
+    double rho = 0, max_ratio = 1, mean_per_cell = 0; ///< density (1/m³, at max_ratio), candidates per cell
+    int cell_lo = 0, cell_hi = 0;                      ///< cells of the phantom, [lo, hi)
+  };
+  void plan_field();
+  /// Fills pool slot `slot` with cell `cell` (no allocation).
+  void realise_cell(int cell, int slot) noexcept;
+  /// The slot holding `cell`, realising it in the least recently used slot if needed.
+  [[nodiscard]] int slot_for(int cell) noexcept;
+
+  FieldRegion field_{};
+  bool explicit_ = false; ///< set_scatterers() was called: scat_ replaces the field
+  int slots_ = 0;
+  int slot_capacity_ = 0;
+  std::vector<float> pool_x_, pool_y_, pool_z_, pool_a_; ///< slots x capacity, phantom frame
+  std::vector<int> slot_cell_;
+  std::vector<int> slot_count_;
+  std::vector<std::uint64_t> slot_stamp_; ///< frame that last used the slot
+  std::vector<int> frame_slots_;
+  std::vector<double> sort_key_;
+  std::vector<std::uint32_t> sort_index_;
+  std::vector<float> sort_tmp_;
+  std::uint64_t frame_counter_ = 0;
+  long cells_realised_ = 0;
+  long cells_dropped_ = 0;
+  std::size_t last_frame_scatterers_ = 0;
+  Scatterers scat_; ///< the fixed list of set_scatterers, sorted by elevation cell, then (line, range)
   /// Elevation cells of the initial section frame (kElevationCell_m thick):
   /// cell c holds scatterers [cell_start_[c - cell_first_], cell_start_[c - cell_first_ + 1]).
   static constexpr double kElevationCell_m = 0.001;

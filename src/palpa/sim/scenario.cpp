@@ -153,7 +153,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source,
   const Section rf(top.child("rf"), source, "rf",
                    {"center_frequency_hz", "fractional_bandwidth", "lateral_fwhm_m", "elevation_fwhm_m",
                     "attenuation_db_per_cm_per_mhz", "noise_enabled", "snr_db", "snr_reference_depth_m",
-                    "scatterers_per_cell", "slab_half_thickness_m", "signal_rms_counts", "frame_rate_hz",
+                    "scatterers_per_cell", "lateral_margin_m", "signal_rms_counts", "frame_rate_hz",
                     "seed"});
   rf.real("center_frequency_hz", s.rf.center_frequency_hz, 0.5e6, 30e6);
   rf.real("fractional_bandwidth", s.rf.fractional_bandwidth, 0.1, 1.5);
@@ -166,7 +166,7 @@ Scenario parse_scenario(const std::string& yaml_text, const std::string& source,
   rf.real("snr_db", s.rf.snr_db, -20.0, 120.0);
   rf.real("snr_reference_depth_m", s.rf.snr_reference_depth_m, 0.0, 1.0);
   rf.real("scatterers_per_cell", s.rf.scatterers_per_cell, 0.0, 100.0, true);
-  rf.real("slab_half_thickness_m", s.rf.slab_half_thickness_m, 0.0, 0.05, true);
+  rf.real("lateral_margin_m", s.rf.lateral_margin_m, 0.0, 0.1, true);
   rf.real("signal_rms_counts", s.rf.signal_rms_counts, 1.0, 16000.0);
   rf.real("frame_rate_hz", s.rf.frame_rate_hz, 0.0, inf, true);
   rf.seed("seed", s.rf.seed);
