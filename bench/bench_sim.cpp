@@ -85,9 +85,9 @@ BENCHMARK(BM_RfFrameSynthesis)->Unit(benchmark::kMillisecond);
 /// The paper run's world (scenarios/paper.yaml: 128 x 5120 samples, its
 /// phantom and slab), the frame `palpa sim` synthesises 40 times a second.
 Scenario paper_scenario() {
-  const std::vector<std::string> session_sections = {"session", "robot",    "sensor",   "calibration",
-                                                     "control", "supervisor", "haptic", "elasto",
-                                                     "operator", "snapshots", "faults"};
+  const std::vector<std::string> session_sections = {"session",  "robot",      "sensor", "calibration",
+                                                     "control",  "supervisor", "haptic", "elasto",
+                                                     "operator", "snapshots",  "faults"};
   return load_scenario(std::string(PALPA_SOURCE_DIR) + "/scenarios/paper.yaml", session_sections);
 }
 

@@ -325,7 +325,8 @@ std::vector<double> naive_rf(const Scenario& sc, const Scatterers& s, double sca
       for (int n = n_lo; n < n_hi; ++n) {
         const double t = n / fs - tau;
         rf[static_cast<std::size_t>(k) * static_cast<std::size_t>(p.samples) + static_cast<std::size_t>(n)] +=
-            scale * w * std::exp(-t * t / (2.0 * sig_t * sig_t)) * std::cos(2.0 * M_PI * sc.rf.center_frequency_hz * t);
+            scale * w * std::exp(-t * t / (2.0 * sig_t * sig_t)) *
+            std::cos(2.0 * M_PI * sc.rf.center_frequency_hz * t);
       }
     }
   }
@@ -454,7 +455,8 @@ TEST(Rf, ScatterersFollowTheProbeInElevationAndStayTheSameTissue) {
     (void)synth(sim, probe_at(0.0, 0.0, 0.008 * i + 0.03));
   }
   const io::RfFrame back = synth(sim, probe_at(0.0, 0.0, 0.0));
-  EXPECT_GT(sim.cells_realised() - realised, static_cast<long>(sim.cell_slots())); // so the initial cells were evicted
+  EXPECT_GT(sim.cells_realised() - realised,
+            static_cast<long>(sim.cell_slots())); // so the initial cells were evicted
   EXPECT_EQ(back.data, at0.data);
   EXPECT_EQ(sim.cells_dropped(), 0);
   // A cell's content depends only on (seed, cell), not on history.

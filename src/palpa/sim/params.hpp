@@ -50,14 +50,14 @@ struct RfParams {
   double elevation_fwhm_m = 0.004;             ///< elevation beam width (constant with depth)
   double attenuation_db_per_m_per_hz = 0.5e-4; ///< 0.5 dB/cm/MHz = 0.5e-4 dB/(m Hz)
   bool noise_enabled = true;
-  double snr_db = 30.0;                 ///< signal RMS / noise RMS at snr_reference_depth_m
-  double snr_reference_depth_m = 0.05;  ///< depth where snr_db holds (noise grows with TGC below)
-  double scatterers_per_cell = 10.0;    ///< per resolution cell (axial x lateral x elevation FWHM)
-  double lateral_margin_m = 0.005;      ///< scatterers this far beyond the initial sector, in-plane
-  double signal_rms_counts = 1500.0;    ///< int16 scale: speckle RMS after TGC, counts
-  double frame_rate_hz = 40.0;          ///< capped by ProbeParams::max_frame_rate_hz()
-  double pulse_support_sigmas = 3.5;    ///< FIR half-length in envelope sigmas
-  std::uint64_t seed = 20261213;        ///< scatterer and noise seed
+  double snr_db = 30.0;                ///< signal RMS / noise RMS at snr_reference_depth_m
+  double snr_reference_depth_m = 0.05; ///< depth where snr_db holds (noise grows with TGC below)
+  double scatterers_per_cell = 10.0;   ///< per resolution cell (axial x lateral x elevation FWHM)
+  double lateral_margin_m = 0.005;     ///< scatterers this far beyond the initial sector, in-plane
+  double signal_rms_counts = 1500.0;   ///< int16 scale: speckle RMS after TGC, counts
+  double frame_rate_hz = 40.0;         ///< capped by ProbeParams::max_frame_rate_hz()
+  double pulse_support_sigmas = 3.5;   ///< FIR half-length in envelope sigmas
+  std::uint64_t seed = 20261213;       ///< scatterer and noise seed
 };
 
 /// Palpation-like sinusoidal indentation for `palpa simulate-rf`:

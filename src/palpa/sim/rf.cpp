@@ -83,13 +83,12 @@ inline int floor_int(float x) noexcept {
 using Vec16 = float __attribute__((vector_size(64)));
 
 template <int Taps>
-[[gnu::always_inline]] inline void splat_block(int m, std::size_t line_stride, const float* __restrict ka,
-                                               const float* __restrict kb, const float* __restrict b_are,
-                                               const float* __restrict b_aim, const float* __restrict b_w0,
-                                               const float* __restrict b_r0, const float* __restrict b_rs,
-                                               const int* __restrict b_col, const int* __restrict b_row,
-                                               const int* __restrict b_klo, const int* __restrict b_khi,
-                                               float* __restrict beta) noexcept {
+[[gnu::always_inline]] inline void
+splat_block(int m, std::size_t line_stride, const float* __restrict ka, const float* __restrict kb,
+            const float* __restrict b_are, const float* __restrict b_aim, const float* __restrict b_w0,
+            const float* __restrict b_r0, const float* __restrict b_rs, const int* __restrict b_col,
+            const int* __restrict b_row, const int* __restrict b_klo, const int* __restrict b_khi,
+            float* __restrict beta) noexcept {
   constexpr int width = 2 * Taps;
   constexpr int chains = 16;
   const int seg = (m + chains - 1) / chains;
@@ -147,7 +146,8 @@ void splat_block16(int m, std::size_t line_stride, const float* ka, const float*
 /// [0, count); br/bi the deinterleaved bins from the phase's first tap.
 PALPA_SIM_SIMD_CLONES
 void interpolate_phase(int count, int taps, const float* __restrict h_re, const float* __restrict h_im,
-                       const float* __restrict br, const float* __restrict bi, float* __restrict yp) noexcept {
+                       const float* __restrict br, const float* __restrict bi,
+                       float* __restrict yp) noexcept {
   for (int v = 0; v < count; ++v) {
     yp[v] = 0.0f;
   }
@@ -360,9 +360,9 @@ BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse, const Pr
   // and so is the first stage-2 tap of output 0.
   b.origin_samples = static_cast<int>(
       std::ceil(std::max(b.r1_samples + b.reach_samples, static_cast<double>(-b.q_min * d))));
-  const int last_splat =
-      static_cast<int>(std::floor((probe.samples - 1 + b.reach_samples - b.r1_samples + b.origin_samples) / d)) +
-      1 + b.taps1;
+  const int last_splat = static_cast<int>(std::floor(
+                             (probe.samples - 1 + b.reach_samples - b.r1_samples + b.origin_samples) / d)) +
+                         1 + b.taps1;
   const int last_interp = (probe.samples - 1 + b.origin_samples) / d + q_max;
   b.bins = std::max(last_splat, last_interp) + 1;
   return b;
@@ -419,7 +419,8 @@ void RfSimulator::plan_field() {
   double z_hi = -z_lo;
   const Eigen::Vector3d& size = sc_.phantom.size_m;
   for (int c = 0; c < 8; ++c) {
-    const Eigen::Vector3d corner((c & 1) != 0 ? 0.5 * size.x() : -0.5 * size.x(), (c & 2) != 0 ? size.y() : 0.0,
+    const Eigen::Vector3d corner((c & 1) != 0 ? 0.5 * size.x() : -0.5 * size.x(),
+                                 (c & 2) != 0 ? size.y() : 0.0,
                                  (c & 4) != 0 ? 0.5 * size.z() : -0.5 * size.z());
     const double z = (pl0_M_ph * corner).z();
     z_lo = std::min(z_lo, z);
@@ -544,7 +545,7 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   const double w0 = two_pi * rf.center_frequency_hz / fs; // ω0, rad per sample
   const double sig1 = bb_.sigma1_samples;
   // Stage-1 kernel rows: g1(x) e^{i ω0 x}, x = D (t + q/Q) - R1.
-  const auto width = static_cast<std::size_t>(2 * bb_.taps1);
+  const auto width = 2 * static_cast<std::size_t>(bb_.taps1);
   splat_a_.assign(static_cast<std::size_t>(bb_.rows + 1) * width, 0.0f);
   splat_b_.assign(splat_a_.size(), 0.0f);
   for (int q = 0; q <= bb_.rows; ++q) {
@@ -562,13 +563,14 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   // q = q_min + t; N = D σ / (sqrt(2π) σ1 σ2) makes the cascade env(n - s).
   const double sig = bb_.sigma_samples;
   const double norm = bb_.decimation * sig / (std::sqrt(two_pi) * sig1 * sig1);
-  interp_re_.assign(static_cast<std::size_t>(bb_.decimation * bb_.taps2), 0.0f);
+  interp_re_.assign(static_cast<std::size_t>(bb_.decimation) * static_cast<std::size_t>(bb_.taps2), 0.0f);
   interp_im_.assign(interp_re_.size(), 0.0f);
   for (int ph = 0; ph < bb_.decimation; ++ph) {
     for (int t = 0; t < bb_.taps2; ++t) {
       const double x = ph - bb_.decimation * static_cast<double>(bb_.q_min + t);
       const double g = norm * std::exp(-x * x / (2.0 * sig1 * sig1));
-      const auto at = static_cast<std::size_t>(ph * bb_.taps2 + t);
+      const std::size_t at =
+          static_cast<std::size_t>(ph) * static_cast<std::size_t>(bb_.taps2) + static_cast<std::size_t>(t);
       interp_re_[at] = static_cast<float>(g * std::cos(w0 * x));
       interp_im_[at] = static_cast<float>(g * std::sin(w0 * x));
     }
@@ -636,19 +638,22 @@ void RfSimulator::set_scatterers(Scatterers s) {
   }
   std::vector<std::size_t> order(n);
   std::iota(order.begin(), order.end(), std::size_t{0});
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return cell[a] < cell[b]; });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return cell[a] < cell[b]; });
   Scatterers sorted;
   for (auto* v : {&sorted.x_m, &sorted.y_m, &sorted.z_m, &sorted.amplitude}) {
     v->reserve(n);
   }
   cell_first_ = lo;
-  cell_start_.assign(static_cast<std::size_t>(hi - lo + 2), 0);
+  const int span = hi - lo + 2;
+  cell_start_.assign(static_cast<std::size_t>(span), 0);
   for (const std::size_t i : order) {
     sorted.x_m.push_back(s.x_m[i]);
     sorted.y_m.push_back(s.y_m[i]);
     sorted.z_m.push_back(s.z_m[i]);
     sorted.amplitude.push_back(s.amplitude[i]);
-    ++cell_start_[static_cast<std::size_t>(cell[i] - lo + 1)];
+    const int c = cell[i] - lo + 1;
+    ++cell_start_[static_cast<std::size_t>(c)];
   }
   std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
   scat_ = std::move(sorted);
@@ -779,7 +784,8 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
 
   // Phases A-C over `count` scatterers (phantom frame, amplitude).
   std::size_t processed = 0;
-  const auto process = [&](const float* sx, const float* sy, const float* sz, const float* sa, std::size_t count) {
+  const auto process = [&](const float* sx, const float* sy, const float* sz, const float* sa,
+                           std::size_t count) {
     processed += count;
     for (std::size_t off = 0; off < count; off += block_) {
       const int m = static_cast<int>(std::min<std::size_t>(block_, count - off));
@@ -842,8 +848,8 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   for (int k = 0; k < pr.lines; ++k) {
     float* bl = beta_.data() + static_cast<std::size_t>(k) * line_stride;
     for (int j = 0; j < bb_.bins; ++j) {
-      beta_re_[static_cast<std::size_t>(j)] = bl[2 * j];
-      beta_im_[static_cast<std::size_t>(j)] = bl[2 * j + 1];
+      beta_re_[static_cast<std::size_t>(j)] = bl[2 * static_cast<std::size_t>(j)];
+      beta_im_[static_cast<std::size_t>(j)] = bl[2 * static_cast<std::size_t>(j) + 1];
     }
     std::fill_n(bl, line_stride, 0.0f); // cleared while in cache, for the next frame
     float* y = line_out_.data();
@@ -855,7 +861,8 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
       if (count <= 0) {
         continue;
       }
-      const auto first = static_cast<std::size_t>(m_lo + bb_.q_min);
+      const int first_bin = m_lo + bb_.q_min;
+      const auto first = static_cast<std::size_t>(first_bin);
       interpolate_phase(count, bb_.taps2, interp_re_.data() + static_cast<std::size_t>(ph * bb_.taps2),
                         interp_im_.data() + static_cast<std::size_t>(ph * bb_.taps2), beta_re_.data() + first,
                         beta_im_.data() + first, phase_out_.data());

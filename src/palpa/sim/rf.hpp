@@ -134,8 +134,8 @@ struct BasebandPlan {
 /// The plan for `rf` and `probe`. Throws ScenarioError if no decimation
 /// meets kBasebandRipple with at most 16 stage-1 taps (a pulse shorter than
 /// ~1.3 samples or longer than ~3 samples per tap).
-[[nodiscard]] BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse, const ProbeParams& probe);
-
+[[nodiscard]] BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse,
+                                         const ProbeParams& probe);
 
 /// io::ProbeGeometry of the scenario's probe (the RF frame header).
 [[nodiscard]] io::ProbeGeometry probe_geometry(const ProbeParams& probe, const RfParams& rf);
@@ -182,7 +182,7 @@ private:
     Eigen::Isometry3d ph_M_pl0 = Eigen::Isometry3d::Identity();
     double x_lo = 0, x_hi = 0, y_hi = 0, r0 = 0, depth = 0, margin = 0, half_angle = 0;
     double rho = 0, max_ratio = 1, mean_per_cell = 0; ///< density (1/m³, at max_ratio), candidates per cell
-    int cell_lo = 0, cell_hi = 0;                      ///< cells of the phantom, [lo, hi)
+    int cell_lo = 0, cell_hi = 0;                     ///< cells of the phantom, [lo, hi)
   };
   void plan_field();
   /// Fills pool slot `slot` with cell `cell` (no allocation).
@@ -215,8 +215,8 @@ private:
   std::vector<std::size_t> cell_start_{0};
   double amp_scale_ = 1.0;
   BasebandPlan bb_{};
-  std::vector<float> splat_a_; ///< stage-1 rows (Q+1) x 2 taps1: (Re g, Im g) interleaved
-  std::vector<float> splat_b_; ///< the same as (-Im g, Re g)
+  std::vector<float> splat_a_;   ///< stage-1 rows (Q+1) x 2 taps1: (Re g, Im g) interleaved
+  std::vector<float> splat_b_;   ///< the same as (-Im g, Re g)
   std::vector<float> interp_re_; ///< stage-2 taps, D phases x taps2
   std::vector<float> interp_im_;
   static constexpr std::size_t block_ = 512; ///< scatterers per processing block
@@ -225,8 +225,8 @@ private:
   std::vector<float> b_w0_, b_r0_, b_rs_;    ///< block: lateral weight recurrence
   std::vector<int> b_col_, b_row_;           ///< block: first baseband bin, table row
   std::vector<int> b_klo_, b_khi_;           ///< block: line span
-  std::vector<float> beta_;     ///< lines x 2 bins: baseband bins β, complex interleaved
-  std::vector<float> beta_re_;  ///< one line's β, deinterleaved
+  std::vector<float> beta_;                  ///< lines x 2 bins: baseband bins β, complex interleaved
+  std::vector<float> beta_re_;               ///< one line's β, deinterleaved
   std::vector<float> beta_im_;
   std::vector<float> phase_out_; ///< one output phase of a line
   std::vector<float> line_out_;
