@@ -76,10 +76,10 @@ inline int floor_int(float x) noexcept {
 /// beta[k][j0 + t] += w_k c_j g1_q[t], t < Taps, complex interleaved
 /// (re, im) so that a tap row is one contiguous run of 2 Taps floats:
 /// dst[2t] += cr ka[2t] + ci kb[2t], ka = (Re g, Im g), kb = (-Im g, Re g).
-/// The block is sorted by range, so neighbours hit overlapping bins, and a
-/// load that overlaps a pending store waits for it: the block's sixteen
-/// segments are taken in turn, so that sixteen independent chains are in
-/// flight (measured: 16 beat 4 by a third, bench_sim).
+/// The block is taken in its (line, range) order: the bins it writes stay
+/// in L1. (Interleaving 4 or 16 segments of the block to break the
+/// store-to-load chains was faster only on a loaded machine; on a quiet one
+/// it cost a quarter more, bench_sim BM_RfFramePaper.)
 using Vec16 = float __attribute__((vector_size(64)));
 
 template <int Taps>
@@ -90,13 +90,7 @@ splat_block(int m, std::size_t line_stride, const float* __restrict ka, const fl
             const int* __restrict b_row, const int* __restrict b_klo, const int* __restrict b_khi,
             float* __restrict beta) noexcept {
   constexpr int width = 2 * Taps;
-  constexpr int chains = 16;
-  const int seg = (m + chains - 1) / chains;
-  for (int i = 0; i < chains * seg; ++i) {
-    const int j = (i % chains) * seg + i / chains;
-    if (j >= m) {
-      continue;
-    }
+  for (int j = 0; j < m; ++j) {
     float w = b_w0[j];
     float ratio = b_r0[j];
     const float rs = b_rs[j];
