@@ -17,3 +17,4 @@ palpa_add_bench(bench_mechanics SOURCES bench_mechanics.cpp DEPS palpa::mechanic
 add_executable(recorder_soak recorder_soak.cpp)
 target_link_libraries(recorder_soak PRIVATE palpa::runtime fmt::fmt)
 palpa_warnings(recorder_soak)
+target_compile_definitions(bench_sim PRIVATE PALPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -37,6 +37,8 @@ constexpr float kStrainRange = 0.04f; // images encode strain in ±4 % (PROTOCOL
 class ConsoleHandler final : public hw::HapticDevice {
 public:
   explicit ConsoleHandler(double timeout_s) noexcept : timeout_s_(timeout_s) {}
+  /// Configure time: the watchdog's timeout (ConsoleOptions::handler_timeout_s).
+  void set_timeout_s(double timeout_s) noexcept { timeout_s_ = timeout_s; }
   void configure() override {}
   void activate() override {}
   void deactivate() override {}
@@ -325,7 +327,7 @@ struct ConsoleObserver::Impl {
 
 ConsoleObserver::ConsoleObserver(ConsoleOptions options) : impl_(std::make_unique<Impl>()) {
   impl_->opt = std::move(options);
-  impl_->handler = ConsoleHandler(impl_->opt.handler_timeout_s);
+  impl_->handler.set_timeout_s(impl_->opt.handler_timeout_s);
 }
 
 ConsoleObserver::~ConsoleObserver() = default;

@@ -6,6 +6,8 @@
 
 #include <cmath>
 #include <complex>
+#include <random>
+#include <utility>
 #include <vector>
 
 #include <fftw3.h>
@@ -92,7 +94,7 @@ TEST(Rf, FullyDevelopedSpeckleHasRayleighEnvelopeSnr) {
   const double sd = std::sqrt(sum2 / n - mean * mean);
   const double snr = mean / sd;
   std::printf("envelope SNR %.3f (Rayleigh sqrt(pi/(4-pi)) = 1.913), %zu scatterers\n", snr,
-              sim.scatterers().size());
+              sim.last_frame_scatterers());
   EXPECT_NEAR(snr, std::sqrt(M_PI / (4.0 - M_PI)), 0.10);
   // The int16 scale hits the requested speckle RMS (RF RMS =
   // signal_rms_counts).
@@ -293,6 +295,179 @@ TEST(Rf, DeformationMovesDeepScatterersLessThanTheProbe) {
   EXPECT_GT(lag, -0.8 * full);
 }
 
+/// The model of the file comment of rf.hpp summed directly: every scatterer,
+/// every line, every sample at the full rate, in double, no cutoff:
+///   RF_k(n) = S Σ_i a_i w_lat(r_i (θ_i - θ_k)) w_el(z_i) env(n/fs - τ_i) cos(2π f0 (n/fs - τ_i)).
+/// The probe at the identity pose, no deformation, no noise.
+std::vector<double> naive_rf(const Scenario& sc, const Scatterers& s, double scale) {
+  const ProbeParams& p = sc.probe;
+  const double k_fwhm = 2.0 * std::sqrt(2.0 * std::log(2.0));
+  const double sig_l = sc.rf.lateral_fwhm_m / k_fwhm;
+  const double sig_e = sc.rf.elevation_fwhm_m / k_fwhm;
+  const double sig_f = sc.rf.fractional_bandwidth * sc.rf.center_frequency_hz / k_fwhm;
+  const double sig_t = 1.0 / (2.0 * M_PI * sig_f);
+  const double fs = p.sampling_frequency_hz;
+  std::vector<double> rf(static_cast<std::size_t>(p.lines) * static_cast<std::size_t>(p.samples), 0.0);
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const double x = s.x_m[i];
+    const double yc = s.y_m[i] + p.radius_m;
+    const double z = s.z_m[i];
+    const double r = std::hypot(x, yc);
+    const double th = std::atan2(x, yc);
+    const double tau = 2.0 * (r - p.radius_m) / p.sound_speed_m_per_s;
+    const double w_el = std::exp(-z * z / (2.0 * sig_e * sig_e));
+    for (int k = 0; k < p.lines; ++k) {
+      const double lat = r * (th - (k - 0.5 * (p.lines - 1)) * p.line_pitch_rad);
+      const double w = s.amplitude[i] * w_el * std::exp(-lat * lat / (2.0 * sig_l * sig_l));
+      // Samples within ±10 σ_t of the echo (the Gaussian is below e^-50 beyond).
+      const int n_lo = std::max(0, static_cast<int>((tau - 10.0 * sig_t) * fs));
+      const int n_hi = std::min(p.samples, static_cast<int>((tau + 10.0 * sig_t) * fs) + 1);
+      for (int n = n_lo; n < n_hi; ++n) {
+        const double t = n / fs - tau;
+        rf[static_cast<std::size_t>(k) * static_cast<std::size_t>(p.samples) + static_cast<std::size_t>(n)] +=
+            scale * w * std::exp(-t * t / (2.0 * sig_t * sig_t)) *
+            std::cos(2.0 * M_PI * sc.rf.center_frequency_hz * t);
+      }
+    }
+  }
+  return rf;
+}
+
+TEST(Rf, BasebandSynthesisMatchesTheDirectSumAtTheFullRate) {
+  Scenario sc = small_scenario();
+  sc.probe.lines = 16;
+  sc.probe.samples = 800; // 15 mm
+  sc.rf.signal_rms_counts = 3000.0;
+  RfSimulator sim(sc);
+  EXPECT_EQ(sim.baseband().decimation, 4); // 4.5 MHz, 60 %, 40 MHz: 10 MHz complex baseband
+  // Scatterers of the default density's order, seeded, in the sector and
+  // within the elevation beam.
+  std::mt19937_64 gen(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  Scatterers s;
+  const double half = 0.5 * (sc.probe.lines - 1) * sc.probe.line_pitch_rad;
+  for (int i = 0; i < 6000; ++i) {
+    const double r = sc.probe.radius_m + 0.0005 + 0.014 * u(gen);
+    const double th = (2.0 * u(gen) - 1.0) * half;
+    const double z = (2.0 * u(gen) - 1.0) * 0.003;
+    s.push_back(Eigen::Vector3d(r * std::sin(th), r * std::cos(th) - sc.probe.radius_m, z),
+                u(gen) < 0.5 ? -1.0 : 1.0);
+  }
+  sim.set_scatterers(s);
+  const io::RfFrame f = synth(sim, probe_at(0.0, 0.0));
+  const std::vector<double> ref = naive_rf(sc, s, sim.amplitude_scale());
+  double ab = 0.0, aa = 0.0, bb = 0.0, e2 = 0.0;
+  for (int k = 0; k < sc.probe.lines; ++k) {
+    for (int n = 0; n < sc.probe.samples; ++n) {
+      const double a = f.at(k, n);
+      const double b = ref[static_cast<std::size_t>(k) * static_cast<std::size_t>(sc.probe.samples) +
+                           static_cast<std::size_t>(n)];
+      ab += a * b;
+      aa += a * a;
+      bb += b * b;
+      e2 += (a - b) * (a - b);
+    }
+  }
+  const double rho = ab / std::sqrt(aa * bb);
+  const double rel_rms = std::sqrt(e2 / bb);
+  std::printf("baseband vs direct sum: correlation %.5f, RMS error %.2f %% of the RMS (%.0f counts)\n", rho,
+              100.0 * rel_rms, std::sqrt(bb / static_cast<double>(f.size())));
+  // The lateral and elevation cutoffs at 2.5 σ drop erfc(2.5) = 4e-4 of each
+  // beam's energy (about 2 % RMS each); the cascade's own error is < 0.1 %.
+  EXPECT_GT(rho, 0.999);
+  EXPECT_LT(rel_rms, 0.04);
+}
+
+TEST(Rf, FramesAreDeterministicForASeed) {
+  Scenario sc = small_scenario();
+  sc.rf.noise_enabled = true;
+  ContactSolution s;
+  solve_contact(sc.phantom, sc.probe, sc.fem, probe_at(0.0, 0.0), s);
+  RfSimulator a(sc);
+  RfSimulator b(sc);
+  sc.rf.seed += 1;
+  RfSimulator c(sc);
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Isometry3d pose = probe_at(0.0, 0.001 * i);
+    const io::RfFrame fa = synth(a, pose, s);
+    const io::RfFrame fb = synth(b, pose, s);
+    const io::RfFrame fc = synth(c, pose, s);
+    EXPECT_EQ(fa.data, fb.data) << "frame " << i;
+    EXPECT_NE(fa.data, fc.data) << "frame " << i;
+  }
+}
+
+/// Envelope SNR and RF RMS over the central lines, samples 400-2200.
+std::pair<double, double> speckle_stats(const io::RfFrame& f) {
+  double sum = 0.0, sum2 = 0.0, rf2 = 0.0, n = 0.0;
+  for (int u = 6; u < f.lines - 6; ++u) {
+    const auto e = envelope(f.line(u));
+    for (int v = 400; v < 2200; ++v) {
+      sum += e[static_cast<std::size_t>(v)];
+      sum2 += e[static_cast<std::size_t>(v)] * e[static_cast<std::size_t>(v)];
+      rf2 += static_cast<double>(f.at(u, v)) * f.at(u, v);
+      n += 1.0;
+    }
+  }
+  const double mean = sum / n;
+  return {mean / std::sqrt(sum2 / n - mean * mean), std::sqrt(rf2 / n)};
+}
+
+double correlation(const io::RfFrame& a, const io::RfFrame& b) {
+  double ab = 0.0, aa = 0.0, bb = 0.0;
+  for (int u = 6; u < a.lines - 6; ++u) {
+    for (int v = 400; v < 2200; ++v) {
+      ab += static_cast<double>(a.at(u, v)) * b.at(u, v);
+      aa += static_cast<double>(a.at(u, v)) * a.at(u, v);
+      bb += static_cast<double>(b.at(u, v)) * b.at(u, v);
+    }
+  }
+  return ab / std::sqrt(aa * bb);
+}
+
+TEST(Rf, ScatterersFollowTheProbeInElevationAndStayTheSameTissue) {
+  const Scenario sc = small_scenario();
+  RfSimulator sim(sc);
+  const io::RfFrame at0 = synth(sim, probe_at(0.0, 0.0, 0.0));
+  // 8 mm out of the initial plane (beyond any fixed slab): fully developed
+  // speckle at the requested RMS.
+  const io::RfFrame at8 = synth(sim, probe_at(0.0, 0.0, 0.008));
+  const auto [snr8, rms8] = speckle_stats(at8);
+  std::printf("8 mm in elevation: envelope SNR %.3f, RF RMS %.0f counts, %zu scatterers\n", snr8, rms8,
+              sim.last_frame_scatterers());
+  EXPECT_NEAR(snr8, std::sqrt(M_PI / (4.0 - M_PI)), 0.10);
+  EXPECT_NEAR(rms8, sc.rf.signal_rms_counts, 0.1 * sc.rf.signal_rms_counts);
+  EXPECT_LT(std::abs(correlation(at0, at8)), 0.05); // other tissue
+  // 1 mm: partial decorrelation as the elevation beam predicts, exp(-δ²/(4σ²)).
+  const double sigma_e = sc.rf.elevation_fwhm_m / (2.0 * std::sqrt(2.0 * std::log(2.0)));
+  for (const double z0 : {0.0, 0.008}) {
+    const io::RfFrame a = synth(sim, probe_at(0.0, 0.0, z0));
+    const io::RfFrame b = synth(sim, probe_at(0.0, 0.0, z0 + 0.001));
+    const double rho = correlation(a, b);
+    const double expected = std::exp(-0.001 * 0.001 / (4.0 * sigma_e * sigma_e));
+    std::printf("1 mm step at %.0f mm: correlation %.3f, expected %.3f\n", z0 * 1e3, rho, expected);
+    EXPECT_NEAR(rho, expected, 0.05);
+  }
+  // Far away (the pool evicts the cells of the initial plane), then back:
+  // the same tissue, the same RF.
+  const long realised = sim.cells_realised();
+  for (int i = 1; i <= 4; ++i) {
+    (void)synth(sim, probe_at(0.0, 0.0, 0.008 * i + 0.03));
+  }
+  const io::RfFrame back = synth(sim, probe_at(0.0, 0.0, 0.0));
+  EXPECT_GT(sim.cells_realised() - realised,
+            static_cast<long>(sim.cell_slots())); // so the initial cells were evicted
+  EXPECT_EQ(back.data, at0.data);
+  EXPECT_EQ(sim.cells_dropped(), 0);
+  // A cell's content depends only on (seed, cell), not on history.
+  RfSimulator fresh(sc);
+  const Scatterers c1 = sim.cell_scatterers(3);
+  const Scatterers c2 = fresh.cell_scatterers(3);
+  EXPECT_GT(c1.size(), 1000u);
+  EXPECT_EQ(c1.x_m, c2.x_m);
+  EXPECT_EQ(c1.amplitude, c2.amplitude);
+}
+
 TEST(Rf, SynthesisDoesNotAllocate) {
   const Scenario sc = small_scenario();
   ContactSolution s;
@@ -302,6 +477,11 @@ TEST(Rf, SynthesisDoesNotAllocate) {
   test::AllocationCounter c;
   for (int i = 0; i < 3; ++i) {
     EXPECT_TRUE(sim.synthesize(s, probe_at(0.0, 0.001 * i), 0.025 * i, static_cast<std::uint64_t>(i + 1), f));
+  }
+  // Moving in elevation realises new cells of the field: into the pool.
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_TRUE(sim.synthesize(s, probe_at(0.0, 0.001, 0.004 * (i + 1)), 0.1 + 0.025 * i,
+                               static_cast<std::uint64_t>(i + 4), f));
   }
   EXPECT_EQ(c.count(), 0u);
   io::RfFrame wrong(f.geometry, 8, 8);

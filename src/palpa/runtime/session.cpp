@@ -626,6 +626,9 @@ ReportData report_data(const RunFacts& f) {
   d.cnr_db = sc.n_cnr > 0 ? sc.cnr_sum / sc.n_cnr : kNaN;
   d.strain_bias = sc.n > 0 ? sc.bias_sum / sc.n : kNaN;
   d.strain_rmse = sc.n > 0 ? sc.rmse_sum / sc.n : kNaN;
+  d.strain_nrmse = sc.n_nrmse > 0 ? sc.nrmse_sum / sc.n_nrmse : kNaN;
+  d.truth_snre = sc.n_truth_snre > 0 ? sc.truth_snre_sum / sc.n_truth_snre : kNaN;
+  d.truth_cnr_db = sc.n_truth_cnr > 0 ? sc.truth_cnr_sum / sc.n_truth_cnr : kNaN;
   d.elasto_frames_scored = sc.n;
   d.elasto_ms_per_frame = f.imaging.mean_ms_per_frame();
   d.rf_frames = f.world.rf_frames();

@@ -391,6 +391,14 @@ void TruthScorer::on_frame(const ImagingFrame& f) {
       cnr_sum += c.cnr_db;
       ++n_cnr;
     }
+    // The truth's own figures and the normalised error (issue 13 item 4).
+    const auto add = [](double v, double& sum, int& count) {
+      sum += std::isfinite(v) ? v : 0.0;
+      count += std::isfinite(v) ? 1 : 0;
+    };
+    add(c.nrmse, nrmse_sum, n_nrmse);
+    add(c.truth_snre, truth_snre_sum, n_truth_snre);
+    add(c.truth_cnr_db, truth_cnr_sum, n_truth_cnr);
   } catch (const std::invalid_argument&) {
     // No grid point on the truth (probe out of the phantom): not scored.
   }

@@ -170,7 +170,8 @@ public:
   void on_frame(const ImagingFrame& f) override;
 
   double snre_sum = 0.0, cnr_sum = 0.0, bias_sum = 0.0, rmse_sum = 0.0;
-  int n = 0, n_cnr = 0;
+  double nrmse_sum = 0.0, truth_snre_sum = 0.0, truth_cnr_sum = 0.0; ///< the truth's own figures (issue 13)
+  int n = 0, n_cnr = 0, n_nrmse = 0, n_truth_snre = 0, n_truth_cnr = 0;
 
 private:
   const SessionConfig& cfg_;

@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numeric>
 #include <random>
+
+#include <fmt/format.h>
 
 namespace palpa::sim {
 namespace {
@@ -63,26 +66,92 @@ inline int floor_int(float x) noexcept {
 }
 
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
-#define PALPA_SIM_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#define PALPA_SIM_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define PALPA_SIM_SIMD_CLONES
 #endif
 
-/// One line's FIR: y[v] = Σ_m (h_re[m] re[v + 2K - m] - h_im[m] im[v + 2K - m]),
-/// the real part of the complex reflectivity convolved with the pulse.
-PALPA_SIM_SIMD_CLONES
-void fir_line(int samples, int taps, const float* __restrict h_re, const float* __restrict h_im,
-              const float* __restrict re, const float* __restrict im, float* __restrict y) noexcept {
-  for (int v = 0; v < samples; ++v) {
-    y[v] = 0.0f;
+/// Splat of one block's echoes into the baseband bins (stage 1, see the
+/// file comment): for each echo j and each line k it reaches,
+/// beta[k][j0 + t] += w_k c_j g1_q[t], t < Taps, complex interleaved
+/// (re, im) so that a tap row is one contiguous run of 2 Taps floats:
+/// dst[2t] += cr ka[2t] + ci kb[2t], ka = (Re g, Im g), kb = (-Im g, Re g).
+/// The block is taken in its (line, range) order: the bins it writes stay
+/// in L1. (Interleaving 4 or 16 segments of the block to break the
+/// store-to-load chains was faster only on a loaded machine; on a quiet one
+/// it cost a quarter more, bench_sim BM_RfFramePaper.)
+using Vec16 = float __attribute__((vector_size(64)));
+
+template <int Taps>
+[[gnu::always_inline]] inline void
+splat_block(int m, std::size_t line_stride, const float* __restrict ka, const float* __restrict kb,
+            const float* __restrict b_are, const float* __restrict b_aim, const float* __restrict b_w0,
+            const float* __restrict b_r0, const float* __restrict b_rs, const int* __restrict b_col,
+            const int* __restrict b_row, const int* __restrict b_klo, const int* __restrict b_khi,
+            float* __restrict beta) noexcept {
+  constexpr int width = 2 * Taps;
+  for (int j = 0; j < m; ++j) {
+    float w = b_w0[j];
+    float ratio = b_r0[j];
+    const float rs = b_rs[j];
+    const float* a = ka + static_cast<std::size_t>(b_row[j]) * width;
+    const float* b = kb + static_cast<std::size_t>(b_row[j]) * width;
+    const auto col = 2 * static_cast<std::size_t>(b_col[j]);
+    for (int k = b_klo[j]; k <= b_khi[j]; ++k) {
+      const float cr = b_are[j] * w;
+      const float ci = b_aim[j] * w;
+      float* dst = beta + static_cast<std::size_t>(k) * line_stride + col;
+      // GCC vector extension: 16 floats, one AVX-512 register (two AVX2,
+      // four SSE); unaligned loads and stores through memcpy.
+      for (int t = 0; t < width; t += 16) {
+        Vec16 va;
+        Vec16 vb;
+        Vec16 vd;
+        std::memcpy(&va, a + t, sizeof va);
+        std::memcpy(&vb, b + t, sizeof vb);
+        std::memcpy(&vd, dst + t, sizeof vd);
+        vd += cr * va + ci * vb;
+        std::memcpy(dst + t, &vd, sizeof vd);
+      }
+      w *= ratio;
+      ratio *= rs;
+    }
   }
-  for (int m = 0; m < taps; ++m) {
-    const float hr = h_re[m];
-    const float hi = h_im[m];
-    const float* br = re + (taps - 1 - m); // rp[n + 2K - m]
-    const float* bi = im + (taps - 1 - m);
-    for (int v = 0; v < samples; ++v) {
-      y[v] += hr * br[v] - hi * bi[v];
+}
+
+PALPA_SIM_SIMD_CLONES
+void splat_block8(int m, std::size_t line_stride, const float* ka, const float* kb, const float* b_are,
+                  const float* b_aim, const float* b_w0, const float* b_r0, const float* b_rs,
+                  const int* b_col, const int* b_row, const int* b_klo, const int* b_khi,
+                  float* beta) noexcept {
+  splat_block<8>(m, line_stride, ka, kb, b_are, b_aim, b_w0, b_r0, b_rs, b_col, b_row, b_klo, b_khi, beta);
+}
+
+PALPA_SIM_SIMD_CLONES
+void splat_block16(int m, std::size_t line_stride, const float* ka, const float* kb, const float* b_are,
+                   const float* b_aim, const float* b_w0, const float* b_r0, const float* b_rs,
+                   const int* b_col, const int* b_row, const int* b_klo, const int* b_khi,
+                   float* beta) noexcept {
+  splat_block<16>(m, line_stride, ka, kb, b_are, b_aim, b_w0, b_r0, b_rs, b_col, b_row, b_klo, b_khi, beta);
+}
+
+/// Stage 2 of one line, one output phase p (see the file comment):
+/// yp[m] = Σ_t Re{β[m + t] h2_p[t]} over the taps of that phase, for m in
+/// [0, count); br/bi the deinterleaved bins from the phase's first tap.
+PALPA_SIM_SIMD_CLONES
+void interpolate_phase(int count, int taps, const float* __restrict h_re, const float* __restrict h_im,
+                       const float* __restrict br, const float* __restrict bi,
+                       float* __restrict yp) noexcept {
+  for (int v = 0; v < count; ++v) {
+    yp[v] = 0.0f;
+  }
+  for (int t = 0; t < taps; ++t) {
+    const float hr = h_re[t];
+    const float hi = h_im[t];
+    const float* r = br + t;
+    const float* im = bi + t;
+    for (int v = 0; v < count; ++v) {
+      yp[v] += hr * r[v] - hi * im[v];
     }
   }
 }
@@ -150,23 +219,25 @@ void to_probe_frame(int m, const ToProbeParams& params, const float* __restrict 
 /// Constants of echo_geometry (a local copy keeps them in registers).
 struct EchoParams {
   float inv_2se2, r0, samples_per_m, cut_e, s_lo, s_hi, phase_per_sample, pitch, mid, cut_l, inv_2sl2, scale;
-  int lines, half_taps;
+  float splat_origin, inv_decimation, decimation, rows; ///< stage-1 grid (see the file comment)
+  int lines;
 };
 
 /// Per scatterer j of a block (probe-frame position tx, ty, tz): the echo's
-/// nearest sample column, its complex amplitude a w_el e^{-i 2π f0 δ/fs},
-/// the span of lines [k_lo, k_hi] within the lateral cutoff (k_hi = -1 if
-/// the echo is outside the image) and the start of the lateral Gaussian
-/// recurrence. Element-wise and branch-free so that it auto-vectorises
-/// (restrict pointers, a local copy of the constants). Built for AVX2
-/// and for the baseline ISA; the loader picks the one the CPU runs
-/// (GCC function multi-versioning).
+/// first baseband bin j0 and kernel row q (its sub-bin position), its
+/// complex amplitude a w_el e^{i ω0 δ} (δ the residual of the row's
+/// quantised position), the span of lines [k_lo, k_hi] within the lateral
+/// cutoff (k_hi = -1 if the echo is outside the image) and the start of the
+/// lateral Gaussian recurrence. Element-wise and branch-free so that it
+/// auto-vectorises (restrict pointers, a local copy of the constants).
+/// Built for AVX-512, AVX2 and the baseline ISA; the loader picks the one
+/// the CPU runs (GCC function multi-versioning).
 PALPA_SIM_SIMD_CLONES
 void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, const float* __restrict ty,
                    const float* __restrict tz, const float* __restrict amp, float* __restrict b_are,
                    float* __restrict b_aim, float* __restrict b_w0, float* __restrict b_r0,
-                   float* __restrict b_rs, int* __restrict b_col, int* __restrict b_klo,
-                   int* __restrict b_khi) noexcept {
+                   float* __restrict b_rs, int* __restrict b_col, int* __restrict b_row,
+                   int* __restrict b_klo, int* __restrict b_khi) noexcept {
   const EchoParams p = params;
   for (int j = 0; j < m; ++j) {
     const float z = tz[j];
@@ -175,18 +246,23 @@ void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, 
     const float yc = ty[j] + p.r0;
     const float x = tx[j];
     const float r = std::sqrt(x * x + yc * yc);
-    const float smp = (r - p.r0) * p.samples_per_m; // τ fs = 2 (r - R) fs / c
+    const float smp = (r - p.r0) * p.samples_per_m; // s = τ fs = 2 (r - R) fs / c
     // Non-short-circuit '&' of 0/1 ints keeps the loop branch-free.
     const bool valid = (static_cast<int>(std::abs(z) <= p.cut_e) & static_cast<int>(smp >= p.s_lo) &
                         static_cast<int>(smp <= p.s_hi) & static_cast<int>(std::abs(x) < yc)) != 0;
     const float s_safe = valid ? smp : 0.0f;
-    const int n0 = floor_int(s_safe + 0.5f);             // nearest sample
-    const float delta = s_safe - static_cast<float>(n0); // fractional delay, samples
-    // e^{-i 2π f0 δ / fs}, |φ| <= 0.36 rad: Taylor to φ^6 / φ^7 (error < 1e-6).
-    const float phi = p.phase_per_sample * delta;
-    const float p2 = phi * phi;
+    // Stage-1 grid: x_g = (s - R1 + P) / D >= 0, j0 = floor(x_g) + 1,
+    // φ = j0 - x_g in (0, 1], row q = round(φ Q), δ = D (φ - q / Q).
+    const float xg = (s_safe + p.splat_origin) * p.inv_decimation;
+    const int j0 = floor_int(xg) + 1;
+    const float phi = static_cast<float>(j0) - xg;
+    const int q = floor_int(phi * p.rows + 0.5f);
+    const float delta = p.decimation * (phi - static_cast<float>(q) / p.rows); // samples
+    // e^{i ω0 δ}, |ω0 δ| <= 0.2 rad: Taylor to φ^6 / φ^7 (error < 1e-8).
+    const float ph = p.phase_per_sample * delta;
+    const float p2 = ph * ph;
     const float cs = 1.0f - p2 * (0.5f - p2 * (1.0f / 24 - p2 * (1.0f / 720)));
-    const float sn = phi * (1.0f - p2 * (1.0f / 6 - p2 * (1.0f / 120 - p2 * (1.0f / 5040))));
+    const float sn = ph * (1.0f - p2 * (1.0f / 6 - p2 * (1.0f / 120 - p2 * (1.0f / 5040))));
     const float yc_safe = valid ? yc : 1.0f;
     const float t = std::min(std::max(x / yc_safe, -1.0f), 1.0f);
     const float uf = fast_atan_unit(t) / p.pitch + p.mid; // fractional scan line
@@ -203,7 +279,8 @@ void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, 
     const float a = amp[j] * p.scale * we * (valid ? 1.0f : 0.0f); // unconditional load
     b_are[j] = a * cs;
     b_aim[j] = a * sn;
-    b_col[j] = n0 + p.half_taps;
+    b_col[j] = valid ? j0 : 0;
+    b_row[j] = valid ? q : 0;
     b_klo[j] = k_lo;
     b_khi[j] = valid ? k_hi : -1;
   }
@@ -236,6 +313,55 @@ PulseShape pulse_shape(const RfParams& rf, double c) noexcept {
   return p;
 }
 
+BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse, const ProbeParams& probe) {
+  BasebandPlan b;
+  const double fs = probe.sampling_frequency_hz;
+  b.sigma_samples = pulse.sigma_t_s * fs;
+  b.sigma1_samples = b.sigma_samples / std::sqrt(2.0); // σ1 = σ2, σ1² + σ2² = σ²
+  const double sigma_p = 0.5 * b.sigma_samples;        // σ1 σ2 / σ
+  b.r1_samples = rf.pulse_support_sigmas * b.sigma1_samples;
+  b.reach_samples = static_cast<int>(std::ceil(rf.pulse_support_sigmas * b.sigma_samples));
+  // The largest D whose sampling ripple 2 exp(-2π² σ_p² / D²) stays below
+  // kBasebandRipple and whose stage-1 window fits 8 (else 16) taps.
+  const double min_ratio = std::sqrt(std::log(2.0 / kBasebandRipple) / (2.0 * M_PI * M_PI));
+  b.decimation = 0;
+  for (const int taps : {8, 16}) {
+    for (int d = std::max(1, static_cast<int>(sigma_p / min_ratio)); d >= 1 && b.decimation == 0; --d) {
+      const int need = static_cast<int>(std::ceil(2.0 * b.r1_samples / d)) + 1;
+      if (sigma_p / d >= min_ratio && need <= taps) {
+        b.decimation = d;
+        b.taps1 = taps;
+      }
+    }
+    if (b.decimation != 0) {
+      break;
+    }
+  }
+  if (b.decimation == 0) {
+    throw ScenarioError(fmt::format(
+        "RF synthesis: the pulse envelope is {:.2f} samples long (sigma_t * fs; "
+        "rf.center_frequency_hz {} Hz, rf.fractional_bandwidth {}, probe.sampling_frequency_hz {} Hz): "
+        "expected at least {:.2f} samples (sample faster or narrow the bandwidth)",
+        b.sigma_samples, rf.center_frequency_hz, rf.fractional_bandwidth, fs, 2.0 * min_ratio));
+  }
+  const int d = b.decimation;
+  b.rows = kBasebandRows;
+  const double r2 = b.r1_samples; // stage 2 has the same σ and support
+  b.q_min = static_cast<int>(std::ceil(-r2 / d));
+  const int q_max = static_cast<int>(std::floor((d - 1 + r2) / d));
+  b.taps2 = q_max - b.q_min + 1;
+  // Origin P: the first splat bin of the earliest echo (s = -reach) is >= 0,
+  // and so is the first stage-2 tap of output 0.
+  b.origin_samples = static_cast<int>(
+      std::ceil(std::max(b.r1_samples + b.reach_samples, static_cast<double>(-b.q_min * d))));
+  const int last_splat = static_cast<int>(std::floor(
+                             (probe.samples - 1 + b.reach_samples - b.r1_samples + b.origin_samples) / d)) +
+                         1 + b.taps1;
+  const int last_interp = (probe.samples - 1 + b.origin_samples) / d + q_max;
+  b.bins = std::max(last_splat, last_interp) + 1;
+  return b;
+}
+
 io::ProbeGeometry probe_geometry(const ProbeParams& probe, const RfParams& rf) {
   io::ProbeGeometry g;
   g.convex = true;
@@ -247,83 +373,161 @@ io::ProbeGeometry probe_geometry(const ProbeParams& probe, const RfParams& rf) {
   return g;
 }
 
-Scatterers make_scatterers(const Scenario& sc) {
-  const ProbeParams& pr = sc.probe;
-  const RfParams& rf = sc.rf;
-  const PulseShape pulse = pulse_shape(rf, pr.sound_speed_m_per_s);
-  const Eigen::Isometry3d ph_M_cp0 = initial_pose(sc);
-  const CrossSection sec = section_for(sc.phantom, ph_M_cp0);
-  // Density: scatterers_per_cell per resolution cell (FWHM box).
-  const double cell_m3 = pulse.axial_fwhm_m * rf.lateral_fwhm_m * rf.elevation_fwhm_m;
-  double max_ratio = 1.0;
-  for (const auto& inc : sc.phantom.inclusions) {
-    max_ratio = std::max(max_ratio, inc.scatterer_density_ratio);
+namespace {
+/// splitmix64 of (seed, cell): the seed of one elevation cell's generator.
+std::uint64_t cell_seed(std::uint64_t seed, int cell) noexcept {
+  std::uint64_t st = seed ^ (0xC311ULL << 48) ^ static_cast<std::uint64_t>(static_cast<std::int64_t>(cell));
+  (void)splitmix64(st);
+  return splitmix64(st);
+}
+} // namespace
+
+void RfSimulator::plan_field() {
+  const ProbeParams& pr = sc_.probe;
+  const RfParams& rf = sc_.rf;
+  FieldRegion& f = field_;
+  const CrossSection sec = section_for(sc_.phantom, initial_pose(sc_));
+  f.ph_M_pl0 = sec.ph_M_pl;
+  // Density: scatterers_per_cell per resolution cell (FWHM box), at the
+  // densest region's ratio (thinned to each region's density).
+  const double cell_m3 = pulse_.axial_fwhm_m * rf.lateral_fwhm_m * rf.elevation_fwhm_m;
+  f.max_ratio = 1.0;
+  for (const auto& inc : sc_.phantom.inclusions) {
+    f.max_ratio = std::max(f.max_ratio, inc.scatterer_density_ratio);
   }
-  const double rho = rf.scatterers_per_cell / cell_m3 * max_ratio;
-  // Generation box in the initial section frame: the image sector plus a
-  // margin of one slab half-thickness for later lateral probe motion.
-  const double r0 = pr.radius_m;
-  const double depth = pr.depth_m();
-  const double margin = rf.slab_half_thickness_m + beam_cutoff_sigmas * sigma_of_fwhm(rf.lateral_fwhm_m);
-  const double half_angle = std::min(pr.half_aperture_rad(), 0.5 * M_PI);
-  const double x_reach = (r0 + depth) * std::sin(half_angle) + margin;
-  const double x_lo = std::max(sec.x_min_m, -x_reach);
-  const double x_hi = std::min(sec.x_max_m, x_reach);
-  const double y_hi = std::min(sc.phantom.size_m.y(), depth + margin);
-  const double z_half = rf.slab_half_thickness_m;
-  const double volume = (x_hi - x_lo) * y_hi * 2.0 * z_half;
-  std::mt19937_64 gen(rf.seed);
-  std::poisson_distribution<long long> count(rho * volume);
-  const long long n = count(gen);
-  std::uniform_real_distribution<double> ux(x_lo, x_hi);
-  std::uniform_real_distribution<double> uy(0.0, y_hi);
-  std::uniform_real_distribution<double> uz(-z_half, z_half);
+  f.rho = rf.scatterers_per_cell / cell_m3 * f.max_ratio;
+  // In-plane generation region (initial section frame): the image sector
+  // plus a margin for later lateral probe motion.
+  f.r0 = pr.radius_m;
+  f.depth = pr.depth_m();
+  f.margin = rf.lateral_margin_m + beam_cutoff_sigmas * sigma_of_fwhm(rf.lateral_fwhm_m);
+  f.half_angle = std::min(pr.half_aperture_rad(), 0.5 * M_PI);
+  const double x_reach = (f.r0 + f.depth) * std::sin(f.half_angle) + f.margin;
+  f.x_lo = std::max(sec.x_min_m, -x_reach);
+  f.x_hi = std::min(sec.x_max_m, x_reach);
+  f.y_hi = std::min(sc_.phantom.size_m.y(), f.depth + f.margin);
+  f.mean_per_cell = f.rho * (f.x_hi - f.x_lo) * f.y_hi * kElevationCell_m;
+  // Cells the phantom spans in the initial section frame's elevation.
+  const Eigen::Isometry3d pl0_M_ph = f.ph_M_pl0.inverse();
+  double z_lo = std::numeric_limits<double>::infinity();
+  double z_hi = -z_lo;
+  const Eigen::Vector3d& size = sc_.phantom.size_m;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d corner((c & 1) != 0 ? 0.5 * size.x() : -0.5 * size.x(),
+                                 (c & 2) != 0 ? size.y() : 0.0,
+                                 (c & 4) != 0 ? 0.5 * size.z() : -0.5 * size.z());
+    const double z = (pl0_M_ph * corner).z();
+    z_lo = std::min(z_lo, z);
+    z_hi = std::max(z_hi, z);
+  }
+  f.cell_lo = static_cast<int>(std::floor(z_lo / kElevationCell_m));
+  f.cell_hi = static_cast<int>(std::floor(z_hi / kElevationCell_m)) + 1;
+  // Pool: twice the cells an untilted elevation beam reaches (±2.5 σ_e, the
+  // deformation margin, one cell of rounding each side), at least 24.
+  const double cut_e = beam_cutoff_sigmas * sigma_of_fwhm(rf.elevation_fwhm_m);
+  const int reach = static_cast<int>(std::ceil(2.0 * cut_e / kElevationCell_m)) + 3;
+  slots_ = std::max(24, 2 * reach);
+  slot_capacity_ = static_cast<int>(std::ceil(f.mean_per_cell + 10.0 * std::sqrt(f.mean_per_cell) + 16.0));
+  const auto pool = static_cast<std::size_t>(slots_) * static_cast<std::size_t>(slot_capacity_);
+  for (auto* v : {&pool_x_, &pool_y_, &pool_z_, &pool_a_}) {
+    v->assign(pool, 0.0f);
+  }
+  slot_cell_.assign(static_cast<std::size_t>(slots_), std::numeric_limits<int>::min());
+  slot_count_.assign(static_cast<std::size_t>(slots_), 0);
+  slot_stamp_.assign(static_cast<std::size_t>(slots_), 0);
+  frame_slots_.assign(static_cast<std::size_t>(slots_), 0);
+  sort_key_.assign(static_cast<std::size_t>(slot_capacity_), 0.0);
+  sort_index_.assign(static_cast<std::size_t>(slot_capacity_), 0);
+  sort_tmp_.assign(static_cast<std::size_t>(slot_capacity_), 0.0f);
+}
+
+void RfSimulator::realise_cell(int cell, int slot) noexcept {
+  const FieldRegion& f = field_;
+  const ProbeParams& pr = sc_.probe;
+  std::mt19937_64 gen(cell_seed(sc_.rf.seed, cell));
+  std::poisson_distribution<long long> count(f.mean_per_cell);
+  const long long drawn = std::min<long long>(count(gen), slot_capacity_);
+  std::uniform_real_distribution<double> ux(f.x_lo, f.x_hi);
+  std::uniform_real_distribution<double> uy(0.0, f.y_hi);
+  std::uniform_real_distribution<double> uz(cell * kElevationCell_m, (cell + 1) * kElevationCell_m);
   std::uniform_real_distribution<double> keep(0.0, 1.0);
   std::bernoulli_distribution sign(0.5);
-  struct Item {
-    double key;
-    Eigen::Vector3d p_ph;
-    double a;
-  };
-  std::vector<Item> items;
-  items.reserve(static_cast<std::size_t>(n));
-  for (long long i = 0; i < n; ++i) {
+  const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_);
+  int n = 0;
+  for (long long i = 0; i < drawn; ++i) {
     const Eigen::Vector3d p_pl(ux(gen), uy(gen), uz(gen));
     const double u_keep = keep(gen);
     const double a = sign(gen) ? 1.0 : -1.0; // unit magnitude, random sign
     // Inside the sector (+ margin) of the initial probe pose?
-    const double yc = p_pl.y() + r0;
+    const double yc = p_pl.y() + f.r0;
     const double r = std::hypot(p_pl.x(), yc);
     const double th = std::atan2(p_pl.x(), yc);
-    if (r > r0 + depth + margin || std::abs(th) > half_angle + margin / r) {
+    if (r > f.r0 + f.depth + f.margin || std::abs(th) > f.half_angle + f.margin / r) {
       continue;
     }
-    const Eigen::Vector3d p_ph = sec.ph_M_pl * p_pl;
-    if (!sc.phantom.inside(p_ph)) {
+    const Eigen::Vector3d p_ph = f.ph_M_pl0 * p_pl;
+    if (!sc_.phantom.inside(p_ph)) {
       continue;
     }
-    const int k = sc.phantom.region(p_ph);
+    const int k = sc_.phantom.region(p_ph);
     const double dens =
-        k < 0 ? 1.0 : sc.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_density_ratio;
+        k < 0 ? 1.0 : sc_.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_density_ratio;
     const double ampl =
-        k < 0 ? 1.0 : sc.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_amplitude_ratio;
-    if (u_keep >= dens / max_ratio) { // thinning to the region's density
+        k < 0 ? 1.0 : sc_.phantom.inclusions[static_cast<std::size_t>(k)].scatterer_amplitude_ratio;
+    if (u_keep >= dens / f.max_ratio) { // thinning to the region's density
       continue;
     }
+    const auto at = base + static_cast<std::size_t>(n);
+    pool_x_[at] = static_cast<float>(p_ph.x());
+    pool_y_[at] = static_cast<float>(p_ph.y());
+    pool_z_[at] = static_cast<float>(p_ph.z());
+    pool_a_[at] = static_cast<float>(a * ampl);
     // Sort key: scan line, then range, so a frame walks memory in order.
-    const double line = std::floor(th / pr.line_pitch_rad);
-    items.push_back({line * 10.0 + r, p_ph, a * ampl});
+    sort_key_[static_cast<std::size_t>(n)] = std::floor(th / pr.line_pitch_rad) * 10.0 + r;
+    sort_index_[static_cast<std::size_t>(n)] = static_cast<std::uint32_t>(n);
+    ++n;
   }
-  std::sort(items.begin(), items.end(), [](const Item& a, const Item& b) { return a.key < b.key; });
-  Scatterers s;
-  s.x_m.reserve(items.size());
-  s.y_m.reserve(items.size());
-  s.z_m.reserve(items.size());
-  s.amplitude.reserve(items.size());
-  for (const auto& it : items) {
-    s.push_back(it.p_ph, it.a);
+  const auto idx_end = sort_index_.begin() + n;
+  std::sort(sort_index_.begin(), idx_end, [this](std::uint32_t a, std::uint32_t b) {
+    return sort_key_[a] < sort_key_[b] || (sort_key_[a] == sort_key_[b] && a < b);
+  });
+  for (auto* v : {&pool_x_, &pool_y_, &pool_z_, &pool_a_}) {
+    for (int i = 0; i < n; ++i) {
+      sort_tmp_[static_cast<std::size_t>(i)] = (*v)[base + sort_index_[static_cast<std::size_t>(i)]];
+    }
+    std::copy_n(sort_tmp_.begin(), n, v->begin() + static_cast<std::ptrdiff_t>(base));
   }
-  return s;
+  slot_cell_[static_cast<std::size_t>(slot)] = cell;
+  slot_count_[static_cast<std::size_t>(slot)] = n;
+  ++cells_realised_;
+}
+
+int RfSimulator::slot_for(int cell) noexcept {
+  int victim = 0;
+  for (int s = 0; s < slots_; ++s) {
+    const auto su = static_cast<std::size_t>(s);
+    if (slot_cell_[su] == cell) {
+      slot_stamp_[su] = frame_counter_;
+      return s;
+    }
+    if (slot_stamp_[su] < slot_stamp_[static_cast<std::size_t>(victim)]) {
+      victim = s; // least recently used (never one of this frame: stamps are < frame_counter_)
+    }
+  }
+  realise_cell(cell, victim);
+  slot_stamp_[static_cast<std::size_t>(victim)] = frame_counter_;
+  return victim;
+}
+
+Scatterers RfSimulator::cell_scatterers(int cell) {
+  const int slot = slot_for(cell);
+  const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_);
+  Scatterers out;
+  for (int i = 0; i < slot_count_[static_cast<std::size_t>(slot)]; ++i) {
+    const std::size_t at = base + static_cast<std::size_t>(i);
+    out.push_back(Eigen::Vector3d(pool_x_[at], pool_y_[at], pool_z_[at]), pool_a_[at]);
+  }
+  return out;
 }
 
 RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
@@ -331,18 +535,39 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   const RfParams& rf = sc_.rf;
   pulse_ = pulse_shape(rf, pr.sound_speed_m_per_s);
   const double fs = pr.sampling_frequency_hz;
-  // Complex pulse h[n] = env(n/fs) e^{i 2π f0 n/fs}, n = -K..K.
-  half_taps_ = static_cast<int>(std::ceil(rf.pulse_support_sigmas * pulse_.sigma_t_s * fs));
-  const int taps = 2 * half_taps_ + 1;
-  h_re_.resize(static_cast<std::size_t>(taps));
-  h_im_.resize(static_cast<std::size_t>(taps));
-  for (int m = 0; m < taps; ++m) {
-    const double t = (m - half_taps_) / fs;
-    const double env = std::exp(-t * t / (2.0 * pulse_.sigma_t_s * pulse_.sigma_t_s));
-    h_re_[static_cast<std::size_t>(m)] =
-        static_cast<float>(env * std::cos(two_pi * rf.center_frequency_hz * t));
-    h_im_[static_cast<std::size_t>(m)] =
-        static_cast<float>(env * std::sin(two_pi * rf.center_frequency_hz * t));
+  bb_ = baseband_plan(rf, pulse_, pr);
+  const double w0 = two_pi * rf.center_frequency_hz / fs; // ω0, rad per sample
+  const double sig1 = bb_.sigma1_samples;
+  // Stage-1 kernel rows: g1(x) e^{i ω0 x}, x = D (t + q/Q) - R1.
+  const auto width = 2 * static_cast<std::size_t>(bb_.taps1);
+  splat_a_.assign(static_cast<std::size_t>(bb_.rows + 1) * width, 0.0f);
+  splat_b_.assign(splat_a_.size(), 0.0f);
+  for (int q = 0; q <= bb_.rows; ++q) {
+    for (int t = 0; t < bb_.taps1; ++t) {
+      const double x = bb_.decimation * (t + static_cast<double>(q) / bb_.rows) - bb_.r1_samples;
+      const double g = std::exp(-x * x / (2.0 * sig1 * sig1));
+      const std::size_t at = static_cast<std::size_t>(q) * width + 2 * static_cast<std::size_t>(t);
+      splat_a_[at] = static_cast<float>(g * std::cos(w0 * x));
+      splat_a_[at + 1] = static_cast<float>(g * std::sin(w0 * x));
+      splat_b_[at] = -splat_a_[at + 1];
+      splat_b_[at + 1] = splat_a_[at];
+    }
+  }
+  // Stage-2 taps per output phase p: N g2(x) e^{i ω0 x}, x = p - D q,
+  // q = q_min + t; N = D σ / (sqrt(2π) σ1 σ2) makes the cascade env(n - s).
+  const double sig = bb_.sigma_samples;
+  const double norm = bb_.decimation * sig / (std::sqrt(two_pi) * sig1 * sig1);
+  interp_re_.assign(static_cast<std::size_t>(bb_.decimation) * static_cast<std::size_t>(bb_.taps2), 0.0f);
+  interp_im_.assign(interp_re_.size(), 0.0f);
+  for (int ph = 0; ph < bb_.decimation; ++ph) {
+    for (int t = 0; t < bb_.taps2; ++t) {
+      const double x = ph - bb_.decimation * static_cast<double>(bb_.q_min + t);
+      const double g = norm * std::exp(-x * x / (2.0 * sig1 * sig1));
+      const std::size_t at =
+          static_cast<std::size_t>(ph) * static_cast<std::size_t>(bb_.taps2) + static_cast<std::size_t>(t);
+      interp_re_[at] = static_cast<float>(g * std::cos(w0 * x));
+      interp_im_[at] = static_cast<float>(g * std::sin(w0 * x));
+    }
   }
   // int16 scale: expected speckle RMS of unit-variance amplitudes at the
   // background density -> signal_rms_counts (see the file comment).
@@ -354,9 +579,11 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
                      (sigma_of_fwhm(rf.elevation_fwhm_m) * sqrt_pi) * (0.5 * sigma_ax * sqrt_pi);
   amp_scale_ = rf.signal_rms_counts / std::sqrt(var);
 
-  const auto padded = static_cast<std::size_t>(pr.samples) + 2 * static_cast<std::size_t>(half_taps_);
-  refl_re_.assign(static_cast<std::size_t>(pr.lines) * padded, 0.0f);
-  refl_im_.assign(static_cast<std::size_t>(pr.lines) * padded, 0.0f);
+  const auto bins = static_cast<std::size_t>(bb_.bins);
+  beta_.assign(static_cast<std::size_t>(pr.lines) * 2 * bins, 0.0f);
+  beta_re_.assign(bins, 0.0f);
+  beta_im_.assign(bins, 0.0f);
+  phase_out_.assign(bins, 0.0f);
   line_out_.assign(static_cast<std::size_t>(pr.samples), 0.0f);
   // Noise: table of N(0,1) and its RMS per sample after TGC.
   std::mt19937_64 gen(rf.seed ^ 0x6E6F697365ULL); // "noise"
@@ -378,7 +605,7 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   for (auto* v : {&b_x_, &b_y_, &b_z_, &b_are_, &b_aim_, &b_w0_, &b_r0_, &b_rs_}) {
     v->assign(block_, 0.0f);
   }
-  for (auto* v : {&b_col_, &b_klo_, &b_khi_}) {
+  for (auto* v : {&b_col_, &b_row_, &b_klo_, &b_khi_}) {
     v->assign(block_, 0);
   }
   // FEM workspace for the largest section of the block (its diagonal).
@@ -386,11 +613,45 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   const Mesh big = make_mesh(0.0, diag, sc_.phantom.size_m.y(), sc_.fem.element_size_m);
   u_nodes_ = Eigen::VectorXd::Zero(Eigen::Index{2} * (big.nx + 2) * (big.ny + 2));
   u_nodes_f_.assign(static_cast<std::size_t>(u_nodes_.size()), 0.0f);
-  scat_ = make_scatterers(sc_);
+  plan_field();
+  pl0_M_ph_ = field_.ph_M_pl0.inverse();
 }
 
 void RfSimulator::set_scatterers(Scatterers s) {
-  scat_ = std::move(s);
+  // Elevation cells: a stable sort by cell keeps each cell's (line, range)
+  // order; a frame then takes the one contiguous run of cells its beam can reach.
+  const std::size_t n = s.size();
+  std::vector<int> cell(n);
+  int lo = 0;
+  int hi = -1;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d p_pl0 = pl0_M_ph_ * Eigen::Vector3d(s.x_m[i], s.y_m[i], s.z_m[i]);
+    cell[i] = static_cast<int>(std::floor(p_pl0.z() / kElevationCell_m));
+    lo = i == 0 ? cell[i] : std::min(lo, cell[i]);
+    hi = i == 0 ? cell[i] : std::max(hi, cell[i]);
+  }
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return cell[a] < cell[b]; });
+  Scatterers sorted;
+  for (auto* v : {&sorted.x_m, &sorted.y_m, &sorted.z_m, &sorted.amplitude}) {
+    v->reserve(n);
+  }
+  cell_first_ = lo;
+  const int span = hi - lo + 2;
+  cell_start_.assign(static_cast<std::size_t>(span), 0);
+  for (const std::size_t i : order) {
+    sorted.x_m.push_back(s.x_m[i]);
+    sorted.y_m.push_back(s.y_m[i]);
+    sorted.z_m.push_back(s.z_m[i]);
+    sorted.amplitude.push_back(s.amplitude[i]);
+    const int c = cell[i] - lo + 1;
+    ++cell_start_[static_cast<std::size_t>(c)];
+  }
+  std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
+  scat_ = std::move(sorted);
+  explicit_ = true;
 }
 
 io::RfFrame RfSimulator::make_frame() const {
@@ -424,9 +685,9 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   const Eigen::Matrix<float, 3, 4> pl_M_ph = ph_M_pl.inverse().matrix().topRows<3>().cast<float>();
   const Eigen::Matrix<float, 3, 4> cp_M_pl =
       (ph_M_cp.inverse() * ph_M_pl).matrix().topRows<3>().cast<float>();
-  const auto padded = static_cast<std::size_t>(pr.samples) + 2 * static_cast<std::size_t>(half_taps_);
-  std::fill(refl_re_.begin(), refl_re_.end(), 0.0f);
-  std::fill(refl_im_.begin(), refl_im_.end(), 0.0f);
+  // beta_ is zero here: the constructor zeroes it and stage 2 below clears
+  // each line after reading it (while it is in cache; a memset of the whole
+  // array would stream it out to memory).
 
   const auto r0 = static_cast<float>(pr.radius_m);
   const auto samples_per_m = static_cast<float>(2.0 * pr.sampling_frequency_hz / pr.sound_speed_m_per_s);
@@ -438,8 +699,8 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   const float inv_2se2 = 1.0f / (2.0f * sig_e * sig_e);
   const float cut_l = static_cast<float>(beam_cutoff_sigmas) * sig_l;
   const float cut_e = static_cast<float>(beam_cutoff_sigmas) * sig_e;
-  const float s_lo = static_cast<float>(-half_taps_);
-  const float s_hi = static_cast<float>(pr.samples + half_taps_ - 1);
+  const auto s_lo = static_cast<float>(-bb_.reach_samples);
+  const auto s_hi = static_cast<float>(pr.samples - 1 + bb_.reach_samples);
   const auto scale = static_cast<float>(amp_scale_);
   // Mesh for the bilinear displacement.
   const auto mx0 = static_cast<float>(solution.mesh.x0_m);
@@ -454,7 +715,7 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   const float* un = u_nodes_f_.data();
 
   const auto phase_per_sample =
-      static_cast<float>(-two_pi * rf.center_frequency_hz / pr.sampling_frequency_hz);
+      static_cast<float>(two_pi * rf.center_frequency_hz / pr.sampling_frequency_hz); // ω0
   ToProbeParams ap{};
   for (int r_i = 0; r_i < 3; ++r_i) {
     for (int c_i = 0; c_i < 4; ++c_i) {
@@ -467,57 +728,142 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
   ap.inv_hy = inv_hy;
   ap.nx = nx;
   ap.ny = ny;
-  const EchoParams bp{inv_2se2, r0,  samples_per_m, cut_e,    s_lo,  s_hi,     phase_per_sample,
-                      pitch,    mid, cut_l,         inv_2sl2, scale, pr.lines, half_taps_};
-  const std::size_t n = scat_.size();
-  for (std::size_t start = 0; start < n; start += block_) {
-    const int m = static_cast<int>(std::min<std::size_t>(block_, n - start));
-    float* tx = b_x_.data();
-    float* ty = b_y_.data();
-    float* tz = b_z_.data();
-    // Phase A (gathers): deformed scatterer in the probe frame.
-    to_probe_frame(m, ap, scat_.x_m.data() + start, scat_.y_m.data() + start, scat_.z_m.data() + start, un,
-                   tx, ty, tz);
-    // Phase B (element-wise, auto-vectorised): echo sample, phase, lateral span, weights.
-    echo_geometry(m, bp, tx, ty, tz, scat_.amplitude.data() + start, b_are_.data(), b_aim_.data(),
-                  b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_klo_.data(), b_khi_.data());
-    const float* b_are = b_are_.data();
-    const float* b_aim = b_aim_.data();
-    const float* b_w0 = b_w0_.data();
-    const float* b_r0 = b_r0_.data();
-    const float* b_rs = b_rs_.data();
-    const int* b_col = b_col_.data();
-    const int* b_klo = b_klo_.data();
-    const int* b_khi = b_khi_.data();
-    // Phase C (scatter): add into the reflectivity of every line reached.
-    for (int j = 0; j < m; ++j) {
-      float w = b_w0[j];
-      float ratio = b_r0[j];
-      const float rs = b_rs[j];
-      const float are = b_are[j];
-      const float aim = b_aim[j];
-      const auto col = static_cast<std::size_t>(b_col[j]);
-      for (int k = b_klo[j]; k <= b_khi[j]; ++k) {
-        const std::size_t at = static_cast<std::size_t>(k) * padded + col;
-        refl_re_[at] += are * w;
-        refl_im_[at] += aim * w;
-        w *= ratio;
-        ratio *= rs;
+  const EchoParams bp{inv_2se2,
+                      r0,
+                      samples_per_m,
+                      cut_e,
+                      s_lo,
+                      s_hi,
+                      phase_per_sample,
+                      pitch,
+                      mid,
+                      cut_l,
+                      inv_2sl2,
+                      scale,
+                      static_cast<float>(bb_.origin_samples - bb_.r1_samples),
+                      1.0f / static_cast<float>(bb_.decimation),
+                      static_cast<float>(bb_.decimation),
+                      static_cast<float>(bb_.rows),
+                      pr.lines};
+  const auto line_stride = 2 * static_cast<std::size_t>(bb_.bins);
+  // The elevation cells the beam can reach: the corners of the box
+  // |x| <= X, -R <= y <= depth + reach, |z| <= cut_e in cp, expressed in the
+  // initial section frame, plus the largest in-plane displacement where the
+  // section is not parallel to it.
+  // The elevation cells the beam can reach: the corners of the box
+  // |x| <= X, -R <= y <= depth + reach, |z| <= cut_e in cp, expressed in the
+  // initial section frame, plus the largest in-plane displacement where the
+  // section is not parallel to it.
+  ++frame_counter_;
+  float u_max = 0.0f;
+  for (int i = 0; i < dofs; ++i) {
+    u_max = std::max(u_max, std::abs(u_nodes_f_[static_cast<std::size_t>(i)]));
+  }
+  const Eigen::Isometry3d pl0_M_cp = pl0_M_ph_ * ph_M_cp;
+  const Eigen::Matrix3d pl0_R_pl = (pl0_M_ph_ * ph_M_pl).linear();
+  const double reach_m = pr.depth_m() + static_cast<double>(bb_.reach_samples) / samples_per_m;
+  const double x_box = pr.radius_m + reach_m;
+  double z_lo = std::numeric_limits<double>::infinity();
+  double z_hi = -z_lo;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d corner((c & 1) != 0 ? x_box : -x_box, (c & 2) != 0 ? reach_m : -pr.radius_m,
+                                 (c & 4) != 0 ? cut_e : -cut_e);
+    const double z = (pl0_M_cp * corner).z();
+    z_lo = std::min(z_lo, z);
+    z_hi = std::max(z_hi, z);
+  }
+  const double margin = u_max * pl0_R_pl.row(2).head<2>().norm();
+  int c_lo = static_cast<int>(std::floor((z_lo - margin) / kElevationCell_m));
+  int c_hi = static_cast<int>(std::floor((z_hi + margin) / kElevationCell_m)) + 1; // exclusive
+
+  // Phases A-C over `count` scatterers (phantom frame, amplitude).
+  std::size_t processed = 0;
+  const auto process = [&](const float* sx, const float* sy, const float* sz, const float* sa,
+                           std::size_t count) {
+    processed += count;
+    for (std::size_t off = 0; off < count; off += block_) {
+      const int m = static_cast<int>(std::min<std::size_t>(block_, count - off));
+      float* tx = b_x_.data();
+      float* ty = b_y_.data();
+      float* tz = b_z_.data();
+      // Phase A (gathers): deformed scatterer in the probe frame.
+      to_probe_frame(m, ap, sx + off, sy + off, sz + off, un, tx, ty, tz);
+      // Phase B (element-wise, auto-vectorised): echo bin, phase, lateral span, weights.
+      echo_geometry(m, bp, tx, ty, tz, sa + off, b_are_.data(), b_aim_.data(), b_w0_.data(), b_r0_.data(),
+                    b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(), b_khi_.data());
+      // Phase C (stage 1): splat into the baseband bins of every line reached.
+      if (bb_.taps1 == 8) {
+        splat_block8(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
+                     b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
+                     b_khi_.data(), beta_.data());
+      } else {
+        splat_block16(m, line_stride, splat_a_.data(), splat_b_.data(), b_are_.data(), b_aim_.data(),
+                      b_w0_.data(), b_r0_.data(), b_rs_.data(), b_col_.data(), b_row_.data(), b_klo_.data(),
+                      b_khi_.data(), beta_.data());
       }
     }
+  };
+  if (explicit_) {
+    const auto cells = static_cast<int>(cell_start_.size()) - 1;
+    const int e_lo = std::clamp(c_lo - cell_first_, 0, cells);
+    const int e_hi = std::clamp(c_hi - cell_first_, e_lo, cells);
+    const std::size_t first = cell_start_[static_cast<std::size_t>(e_lo)];
+    const std::size_t count = cell_start_[static_cast<std::size_t>(e_hi)] - first;
+    process(scat_.x_m.data() + first, scat_.y_m.data() + first, scat_.z_m.data() + first,
+            scat_.amplitude.data() + first, count);
+  } else {
+    // The field: cells inside the phantom, at most the pool's size (a beam
+    // tilted so far that it needs more keeps the central ones, counted).
+    c_lo = std::max(c_lo, field_.cell_lo);
+    c_hi = std::max(c_lo, std::min(c_hi, field_.cell_hi));
+    if (c_hi - c_lo > slots_) {
+      const int extra = c_hi - c_lo - slots_;
+      cells_dropped_ += extra;
+      c_lo += extra / 2;
+      c_hi = c_lo + slots_;
+    }
+    for (int c = c_lo; c < c_hi; ++c) {
+      const int slot = slot_for(c);
+      const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_);
+      process(pool_x_.data() + base, pool_y_.data() + base, pool_z_.data() + base, pool_a_.data() + base,
+              static_cast<std::size_t>(slot_count_[static_cast<std::size_t>(slot)]));
+    }
   }
+  last_frame_scatterers_ = processed;
 
-  // Per line: RF = Re{ reflectivity * h } (direct FIR), + noise, int16.
-  // The noise table holds two frames of N(0,1); a random start in the first
-  // frame's span makes each frame's noise a fresh, unwrapped window.
-  const int taps = 2 * half_taps_ + 1;
+  // Per line (stage 2): RF[n] = Σ_j Re{β_j h2(n - t_j)} by output phase,
+  // + noise, int16. The noise table holds two frames of N(0,1); a random
+  // start in the first frame's span makes each frame's noise a fresh,
+  // unwrapped window.
   const std::size_t frame_size = out.size();
   const std::size_t noise_start = splitmix64(rng_state_) % frame_size;
+  const int dec = bb_.decimation;
+  const int origin = bb_.origin_samples;
   for (int k = 0; k < pr.lines; ++k) {
-    const float* rr = refl_re_.data() + static_cast<std::size_t>(k) * padded;
-    const float* ri = refl_im_.data() + static_cast<std::size_t>(k) * padded;
+    float* bl = beta_.data() + static_cast<std::size_t>(k) * line_stride;
+    for (int j = 0; j < bb_.bins; ++j) {
+      beta_re_[static_cast<std::size_t>(j)] = bl[2 * static_cast<std::size_t>(j)];
+      beta_im_[static_cast<std::size_t>(j)] = bl[2 * static_cast<std::size_t>(j) + 1];
+    }
+    std::fill_n(bl, line_stride, 0.0f); // cleared while in cache, for the next frame
     float* y = line_out_.data();
-    fir_line(pr.samples, taps, h_re_.data(), h_im_.data(), rr, ri, y);
+    for (int ph = 0; ph < dec; ++ph) {
+      // Outputs n = D mi + ph - P in [0, samples): mi in [m_lo, m_hi].
+      const int m_lo = (origin - ph + dec - 1) / dec;
+      const int m_hi = (pr.samples - 1 + origin - ph) / dec;
+      const int count = m_hi - m_lo + 1;
+      if (count <= 0) {
+        continue;
+      }
+      const int first_bin = m_lo + bb_.q_min;
+      const auto first = static_cast<std::size_t>(first_bin);
+      interpolate_phase(count, bb_.taps2, interp_re_.data() + static_cast<std::size_t>(ph * bb_.taps2),
+                        interp_im_.data() + static_cast<std::size_t>(ph * bb_.taps2), beta_re_.data() + first,
+                        beta_im_.data() + first, phase_out_.data());
+      for (int i = 0; i < count; ++i) {
+        y[dec * (m_lo + i) + ph - origin] = phase_out_[static_cast<std::size_t>(i)];
+      }
+    }
     const std::size_t line_at = static_cast<std::size_t>(k) * static_cast<std::size_t>(pr.samples);
     add_noise_quantize(pr.samples, y, noise_sigma_.data(), noise_table_.data() + noise_start + line_at,
                        out.data.data() + line_at);
