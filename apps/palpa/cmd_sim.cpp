@@ -111,8 +111,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
                   fmt::format("With --ui: the haptic watchdog's timeout for the console's virtual handler, s "
                               "(default {}; a real device's is supervisor.haptic_timeout_s)",
                               ConsoleOptions::kDefaultHandlerTimeout_s))
-      ->check(CLI::Range(ConsoleOptions::kMinHandlerTimeout_s,
-                         ConsoleOptions::kMaxHandlerTimeout_s));
+      ->check(CLI::Range(ConsoleOptions::kMinHandlerTimeout_s, ConsoleOptions::kMaxHandlerTimeout_s));
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);

@@ -43,7 +43,8 @@ void ControlLoop::sense(const TickInput& in) noexcept {
 ModeResult ControlLoop::request(ModeEvent e) noexcept {
   // A latched haptic_lost refuses teleoperation and haptic feedback (entering
   // either would be undone in the same tick) until the operator's reset.
-  const ModeResult r = modes_.request(t_s_, e, ModeConditions{out_.in_contact, !supervisor_.last().haptic_lost});
+  const ModeResult r =
+      modes_.request(t_s_, e, ModeConditions{out_.in_contact, !supervisor_.last().haptic_lost});
   if (r.accepted) {
     pending_ = r;
   }

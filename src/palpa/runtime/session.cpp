@@ -283,9 +283,8 @@ public:
   Timeline(const SessionConfig& cfg, const SessionOptions& opt, SimWorld& world, ImagingPipeline& imaging,
            ControlLoop& loop, TruthScorer& scorer, SnapshotWriter& snaps, RfRecordingObserver* rf_rec)
       : cfg_(cfg), opt_(opt), world_(world), imaging_(imaging), loop_(loop), scorer_(scorer), snaps_(snaps),
-        rf_rec_(rf_rec),
-        obs_(opt.observer), realtime_(opt.realtime), scripted_(cfg.timeline), reactions_(world.faults()),
-        dt_(1.0 / cfg.controller.palpation.rate_hz), clock0_(world.clock0()),
+        rf_rec_(rf_rec), obs_(opt.observer), realtime_(opt.realtime), scripted_(cfg.timeline),
+        reactions_(world.faults()), dt_(1.0 / cfg.controller.palpation.rate_hz), clock0_(world.clock0()),
         // A console session without --duration runs until stopped.
         ticks_(std::isfinite(cfg.duration_s) ? std::lround(cfg.duration_s * cfg.controller.palpation.rate_hz)
                                              : std::numeric_limits<long>::max()),

@@ -125,7 +125,7 @@ struct SessionOptions {
   const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
   std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set
   SessionObserver* observer = nullptr;     ///< e.g. the web console (not owned)
-  std::filesystem::path record_rf;         ///< non-empty: RF frames with pose, force, time to this PLUS .igs.mha
+  std::filesystem::path record_rf; ///< non-empty: RF frames with pose, force, time to this PLUS .igs.mha
 };
 
 struct SessionResult {

@@ -148,7 +148,7 @@ struct SessionConfig {
   control::StiffnessEstimatorParams stiffness_estimator{};
   SupervisorParams supervisor{};
   bool workspace_given = false; ///< supervisor.workspace_*_br in the file; else the scenario's phantom box
-  RealtimeParams realtime{}; ///< control thread scheduling in paced runs (realtime.hpp)
+  RealtimeParams realtime{};    ///< control thread scheduling in paced runs (realtime.hpp)
   sim::SimulatedHapticParams hand{};
   haptics::RendererParams renderer{};
   haptics::StiffnessParams stiffness{};
