@@ -354,6 +354,11 @@ async function main() {
   ok(`mode haptic_feedback (server), roi u ${tel.roi.u.toFixed(1)} v ${tel.roi.v.toFixed(0)}`);
 
   step('drag the ROI on the strain map');
+  // The page takes a drag only once its own telemetry says haptic feedback
+  // (main.ts, pointerdown): the test's socket can see the mode change before
+  // the page, busy drawing, has read it.
+  await waitFor(() => page.evaluate(() => window.__palpa.mode() === 'haptic_feedback' && window.__palpa.roi() !== null),
+    'the page itself to show haptic feedback with its ROI');
   const g = hello.strain_grid, probe = hello.probe;
   const r0 = { ...tel.roi };
   const target = {
