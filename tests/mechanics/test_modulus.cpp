@@ -224,9 +224,15 @@ TEST(Modulus, SeededPhantomsMeetTheBarsAtTwoAndSixCentimetres) {
     ph.background_modulus_pa = background(rng);
     const double r1 = radius(rng);
     const double r2 = radius(rng);
-    ph.inclusions = {sphere(lateral(rng), 0.02 + 0.5 * std::max(0.0, r1 - 0.01), r1,
-                            ratio(rng) * ph.background_modulus_pa),
-                     sphere(lateral(rng), 0.06, r2, ratio(rng) * ph.background_modulus_pa)};
+    // One draw per statement: the order of evaluation of function arguments
+    // is unspecified (g++ and clang++ differ), so draws inside one call would
+    // make other phantoms with another compiler.
+    const double k1 = ratio(rng);
+    const double x1 = lateral(rng);
+    const double k2 = ratio(rng);
+    const double x2 = lateral(rng);
+    ph.inclusions = {sphere(x1, 0.02 + 0.5 * std::max(0.0, r1 - 0.01), r1, k1 * ph.background_modulus_pa),
+                     sphere(x2, 0.06, r2, k2 * ph.background_modulus_pa)};
     const Case c = make_case(ph, 0.004 + 0.001 * n, 0.0002);
     const ModulusParams p = params_for(c.sc);
     ModulusWorkspace ws(p, imaging_for(c), c.strain);

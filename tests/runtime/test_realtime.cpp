@@ -16,6 +16,18 @@ using palpa::runtime::make_current_thread_realtime;
 using palpa::runtime::RealtimeParams;
 using palpa::runtime::RealtimeResult;
 
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+
 namespace {
 long vm_locked_kb() {
   std::ifstream f("/proc/self/status");
@@ -52,7 +64,11 @@ TEST(Realtime, ReportsWhatTheKernelGaveTheThread) {
     EXPECT_NE(r.fifo_errno, 0);
     EXPECT_NE(r.describe().find("SCHED_FIFO refused"), std::string::npos) << r.describe();
   }
-  EXPECT_EQ(r.memory_locked, locked_kb > 0) << r.describe();
+  // AddressSanitizer's runtime replaces mlockall by a no-op that succeeds (its
+  // shadow memory cannot be locked), so there the kernel shows nothing locked.
+  if (!kAddressSanitizer) {
+    EXPECT_EQ(r.memory_locked, locked_kb > 0) << r.describe();
+  }
   EXPECT_EQ(r.describe().find('\n'), std::string::npos); // one line
   EXPECT_EQ(vm_locked_kb(), 0);                          // unlocked again
 }
