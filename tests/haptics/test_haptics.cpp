@@ -8,33 +8,15 @@
 
 #include "alloc_counter.hpp"
 #include "palpa/haptics/renderer.hpp"
+#include "strain_maps.hpp"
 
 using namespace palpa;
 using haptics::GridGeometry;
 using haptics::VirtualProbe;
 using haptics::VirtualProbeParams;
 
-namespace {
-// A linear-probe strain grid: 64 lines (pitch 0.3 mm) × 400 samples with
-// spacing 4 RF samples of 0.02 mm, i.e. 0.3 mm × 0.08 mm cells.
-io::FloatMap linear_map(float value) {
-  io::ProbeGeometry g;
-  g.convex = false;
-  g.transducer_radius_m = 0.0;
-  g.scan_line_pitch = 3e-4;
-  g.axial_resolution_m = 2e-5;
-  io::FloatMap m(g, 64, 400);
-  m.offset[0] = 0.0;
-  m.offset[1] = 20.0;
-  m.spacing[0] = 1.0;
-  m.spacing[1] = 4.0;
-  std::fill(m.data.begin(), m.data.end(), value);
-  return m;
-}
-} // namespace
-
 TEST(VirtualProbe, RoiSizeAndMaskFollowEq12And13) {
-  const auto map = linear_map(0.01f);
+  const auto map = test::linear_strain_map(0.01f);
   const VirtualProbe vp(VirtualProbeParams{}, GridGeometry::of(map), 0.03);
   // 5 mm / 0.3 mm = 16.7 → 17 lines; 5 mm / 0.08 mm = 62.5 → 63 samples (odd).
   EXPECT_EQ(vp.roi_lines(), 17);
@@ -56,7 +38,7 @@ TEST(VirtualProbe, RoiSizeAndMaskFollowEq12And13) {
 }
 
 TEST(VirtualProbe, MotionIsSTimesHandlerDisplacementAndClampsAtTheBorder) {
-  const auto map = linear_map(0.01f);
+  const auto map = test::linear_strain_map(0.01f);
   VirtualProbe vp(VirtualProbeParams{}, GridGeometry::of(map), 0.03);
   // S: pixels per metre. Lateral: 1 line per 0.3 mm; axial: 1 sample per 0.02 mm.
   EXPECT_NEAR(vp.s_x(), 1.0 / 3e-4, 1e-9);
@@ -90,7 +72,7 @@ TEST(VirtualProbe, ConvexLateralScaleUsesTheArcAtDepth) {
 }
 
 TEST(VirtualProbe, WeightedMeanExcludesInvalidAndLowConfidenceSamples) {
-  auto map = linear_map(0.0f);
+  auto map = test::linear_strain_map(0.0f);
   // Strain varies linearly across the ROI: the symmetric mask's weighted
   // mean is the centre value.
   for (int i = 0; i < map.lines; ++i) {
@@ -128,7 +110,7 @@ TEST(VirtualProbe, WeightedMeanExcludesInvalidAndLowConfidenceSamples) {
 }
 
 TEST(VirtualProbe, PlainMeanIsTheBiasedPaperForm) {
-  const auto map = linear_map(0.02f);
+  const auto map = test::linear_strain_map(0.02f);
   VirtualProbeParams p;
   p.plain_mean = true;
   const VirtualProbe vp(p, GridGeometry::of(map), 0.03);
@@ -140,18 +122,18 @@ TEST(VirtualProbe, PlainMeanIsTheBiasedPaperForm) {
 }
 
 TEST(VirtualProbe, TooFewValidSamplesMeansNoValidStrain) {
-  auto map = linear_map(std::numeric_limits<float>::quiet_NaN());
+  auto map = test::linear_strain_map(std::numeric_limits<float>::quiet_NaN());
   const VirtualProbe vp(VirtualProbeParams{}, GridGeometry::of(map), 0.03);
   EXPECT_FALSE(vp.strain(map, nullptr).valid);
   // A map of another grid is refused.
-  const auto other = linear_map(0.01f);
+  const auto other = test::linear_strain_map(0.01f);
   auto shifted = other;
   shifted.offset[1] = 24.0;
   EXPECT_FALSE(vp.strain(shifted, nullptr).valid);
 }
 
 TEST(VirtualProbe, RejectsAnRoiLargerThanTheGrid) {
-  const auto map = linear_map(0.01f);
+  const auto map = test::linear_strain_map(0.01f);
   VirtualProbeParams p;
   p.roi_width_m = 0.05; // 167 lines > 64
   EXPECT_THROW(VirtualProbe(p, GridGeometry::of(map), 0.03), std::invalid_argument);
@@ -161,7 +143,7 @@ TEST(VirtualProbe, RejectsAnRoiLargerThanTheGrid) {
 }
 
 TEST(ReferenceStrain, MeanOfValidValues) {
-  auto map = linear_map(0.01f);
+  auto map = test::linear_strain_map(0.01f);
   map.at(3, 4) = std::numeric_limits<float>::quiet_NaN();
   map.at(0, 0) = 0.03f;
   const double n = 64.0 * 400.0 - 1.0;
@@ -208,8 +190,8 @@ TEST(Stiffness, StrainRatioAndEq17) {
 
 namespace {
 struct Bench {
-  io::FloatMap soft = linear_map(0.01f);
-  io::FloatMap stiff = linear_map(0.0025f); // 4x stiffer than the reference
+  io::FloatMap soft = test::linear_strain_map(0.01f);
+  io::FloatMap stiff = test::linear_strain_map(0.0025f); // 4x stiffer than the reference
   haptics::HapticRenderer r{haptics::RendererParams{}, haptics::StiffnessParams{}, VirtualProbeParams{},
                             GridGeometry::of(soft), 0.03};
   haptics::Elastogram frame(const io::FloatMap& m, double t) const { return {&m, nullptr, 0.01, t, 1}; }
@@ -255,7 +237,7 @@ TEST(HapticRenderer, PaperLiteralForceIsSubMillinewtonAndGrowsWithSoftness) {
   const auto literal = [](float strain) {
     haptics::RendererParams rp;
     rp.paper_literal_force = true;
-    const auto m = linear_map(strain);
+    const auto m = test::linear_strain_map(strain);
     haptics::HapticRenderer r(rp, haptics::StiffnessParams{}, VirtualProbeParams{}, GridGeometry::of(m),
                               0.03);
     r.start(32.0, 800.0);
@@ -295,8 +277,8 @@ struct StepRun {
 StepRun elastogram_step(double alpha_max) {
   haptics::RendererParams rp;
   rp.max_damping_N_s_per_m = alpha_max;
-  const auto soft = linear_map(0.01f);
-  const auto stiff = linear_map(0.0025f);
+  const auto soft = test::linear_strain_map(0.01f);
+  const auto stiff = test::linear_strain_map(0.0025f);
   haptics::HapticRenderer r(rp, haptics::StiffnessParams{}, VirtualProbeParams{}, GridGeometry::of(soft),
                             0.03);
   r.start(32.0, 800.0);
@@ -331,7 +313,7 @@ TEST(HapticRenderer, StaleOrInvalidElastogramFadesTheForceToZero) {
     Bench b;
     const haptics::RendererParams rp;
     b.r.start(32.0, 800.0);
-    auto nan_map = linear_map(std::numeric_limits<float>::quiet_NaN());
+    auto nan_map = test::linear_strain_map(std::numeric_limits<float>::quiet_NaN());
     double f = 0.0;
     for (int k = 0; k < 1500; ++k) {
       f = b.tick({1e-3 * k, 0.0, 0.0, -0.005}, b.soft).fz_N;
@@ -371,7 +353,7 @@ TEST(HapticRenderer, NonFiniteHandlerInputNeverReachesTheDevice) {
 }
 
 TEST(HapticRenderer, MovingTheRoiOverAStiffInclusionRaisesTheForce) {
-  auto map = linear_map(0.01f);
+  auto map = test::linear_strain_map(0.01f);
   for (int i = 40; i < 64; ++i) { // right part of the image: 4x stiffer
     for (int j = 0; j < map.samples; ++j) {
       map.at(i, j) = 0.0025f;

@@ -8,6 +8,7 @@
 
 #include "alloc_counter.hpp"
 #include "palpa/runtime/control_loop.hpp"
+#include "strain_maps.hpp"
 
 namespace palpa::runtime {
 namespace {
@@ -111,22 +112,6 @@ public:
   hw::Status status = hw::Status::ok;
 };
 
-/// A uniform strain map on a linear-probe grid (as tests/haptics).
-io::FloatMap strain_map(float value) {
-  io::ProbeGeometry g;
-  g.convex = false;
-  g.transducer_radius_m = 0.0;
-  g.scan_line_pitch = 3e-4;
-  g.axial_resolution_m = 2e-5;
-  io::FloatMap m(g, 64, 400);
-  m.offset[0] = 0.0;
-  m.offset[1] = 20.0;
-  m.spacing[0] = 1.0;
-  m.spacing[1] = 4.0;
-  std::fill(m.data.begin(), m.data.end(), value);
-  return m;
-}
-
 /// Requests at fixed times: palpation, teleoperation, haptic feedback.
 class TimedOperator final : public OperatorPort {
 public:
@@ -153,7 +138,7 @@ struct Rig {
   FakeForce force{robot};
   FakeHaptic haptic;
   FakeScanner scanner;
-  io::FloatMap strain = strain_map(0.01f);
+  io::FloatMap strain = test::linear_strain_map(0.01f);
   haptics::Elastogram elastogram{&strain, nullptr, 0.01, 0.0, 0};
   TimedOperator op;
   ControlLoop loop;
