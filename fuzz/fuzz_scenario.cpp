@@ -65,7 +65,7 @@ void check(const fs::path& file, std::string_view override_text) {
     fuzz::note(kName, e.what());
     return;
   }
-  if (c.robot.urdf.empty()) {
+  if (c.product.robot.urdf.empty()) {
     fuzz::finding(kName, "accepted a configuration without robot.urdf");
   }
   try {

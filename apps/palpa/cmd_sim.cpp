@@ -81,7 +81,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     unsigned short port = 8080;
     std::string web_root;
     std::string record_rf;
-    double handler_timeout_s = ConsoleOptions::kDefaultHandlerTimeout_s;
+    std::optional<double> handler_timeout_s; ///< default: console.handler_timeout_s
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -91,7 +91,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
   sub->add_option("--seed", opt->seed, "Seed of every random stream (sensor noise, scatterers, RF noise)");
   sub->add_flag("--realtime", opt->realtime, "Pace the loops against the wall clock (default: lock-step)");
   sub->add_flag("--log-every-tick", opt->log_every_tick,
-                "Telemetry at 1 kHz (default: session.log_period_s)");
+                "Telemetry at 1 kHz (default: recorder.log_period_s)");
   sub->add_flag("--no-figures", opt->no_figures, "Skip the gnuplot figures");
   sub->add_option("--set", opt->sets,
                   "Override a scenario key, KEY.PATH=YAML, e.g. control.f0_N=4 (repeatable)");
@@ -108,10 +108,11 @@ void add_sim(CLI::App& app, CommandList& commands) {
                   "Record the RF frames with probe pose, contact force and time stamps to a PLUS sequence "
                   "file (.igs.mha; 3D Slicer Sequences, PLUS; `palpa replay` re-runs the imaging on it)");
   sub->add_option("--handler-timeout", opt->handler_timeout_s,
-                  fmt::format("With --ui: the haptic watchdog's timeout for the console's virtual handler, s "
-                              "(default {}; a real device's is supervisor.haptic_timeout_s)",
-                              ConsoleOptions::kDefaultHandlerTimeout_s))
-      ->check(CLI::Range(ConsoleOptions::kMinHandlerTimeout_s, ConsoleOptions::kMaxHandlerTimeout_s));
+                  "With --ui: the haptic watchdog's timeout for the console's virtual handler, s "
+                  "(default: the scenario's console.handler_timeout_s; a real device's is "
+                  "supervisor.haptic_timeout_s)")
+      ->check(CLI::Range(runtime::ConsoleSetup::kMinHandlerTimeout_s,
+                         runtime::ConsoleSetup::kMaxHandlerTimeout_s));
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -121,7 +122,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
     }
     runtime::SessionConfig cfg = runtime::load_session_config(scenario, overrides);
     for (const auto& f : opt->faults) {
-      cfg.faults.push_back(runtime::parse_fault(f));
+      cfg.world.faults.push_back(runtime::parse_fault(f));
     }
     runtime::SessionOptions so;
     so.out_dir = opt->out.empty() ? default_out() : std::filesystem::path(opt->out);
@@ -138,7 +139,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
       ConsoleOptions c;
       c.bind = opt->bind;
       c.port = opt->port;
-      c.handler_timeout_s = opt->handler_timeout_s;
+      c.handler_timeout_s = opt->handler_timeout_s.value_or(cfg.product.console.handler_timeout_s);
       c.web_root = opt->web_root.empty() ? default_web_root() : std::filesystem::path(opt->web_root);
       if (!std::filesystem::exists(c.web_root / "index.html")) {
         throw std::runtime_error("--ui: the console is not built (no " +
@@ -153,7 +154,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
       // memory stays flat), or until --duration cuts it.
       cfg.duration_s = std::numeric_limits<double>::infinity();
       // The supervisor's haptic watchdog watches the virtual handler with its own timeout.
-      cfg.supervisor.haptic_timeout_s = opt->handler_timeout_s;
+      cfg.product.supervisor.haptic_timeout_s = c.handler_timeout_s;
       so.realtime = true;
       console = std::make_unique<ConsoleObserver>(std::move(c));
       so.observer = console.get();

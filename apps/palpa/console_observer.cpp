@@ -257,13 +257,13 @@ std::string hello_json(const runtime::SessionView& v, const elasto::ScanConverte
   for (const auto& l : v.kinematics.limits()) {
     joints.push_back(l.name);
   }
-  const Vector3 c = cfg.robot.phantom_top_center_br_m;
-  const auto& ph = cfg.world.phantom.size_m;
+  const Vector3 c = cfg.world.arm.phantom_top_center_br_m;
+  const auto& ph = cfg.world.scenario.phantom.size_m;
   hello["robot"] = {{"name", v.kinematics.name()},
                     {"urdf", "/robot.urdf"},
                     {"joints", joints},
-                    {"base_link", cfg.robot.base_link},
-                    {"tip_link", cfg.robot.tip_link},
+                    {"base_link", cfg.product.robot.base_link},
+                    {"tip_link", cfg.product.robot.tip_link},
                     {"phantom_top_center_br_m", {c.x(), c.y(), c.z()}},
                     {"phantom_size_m", {ph.x(), ph.y(), ph.z()}}};
   const io::ProbeGeometry& g = v.frame_template.geometry;
@@ -284,7 +284,7 @@ std::string hello_json(const runtime::SessionView& v, const elasto::ScanConverte
                           {"offset", {st.offset[0], st.offset[1]}},
                           {"spacing", {st.spacing[0], st.spacing[1]}}};
   nlohmann::json limits, params;
-  const auto& pp = cfg.controller;
+  const auto& pp = cfg.product.controller;
   const std::array<double, console::kParamCount> values = {pp.palpation.f0_N, pp.palpation.delta_f_N,
                                                            pp.palpation.period_s, pp.palpation.lambda_f_per_s,
                                                            pp.teleoperation.lambda_te_per_s};
@@ -293,7 +293,7 @@ std::string hello_json(const runtime::SessionView& v, const elasto::ScanConverte
     limits[name] = {so.limits.params[i].lo, so.limits.params[i].hi};
     params[name] = values[i];
   }
-  limits["force_ceiling_N"] = cfg.supervisor.force_ceiling_N;
+  limits["force_ceiling_N"] = cfg.product.supervisor.force_ceiling_N;
   hello["limits"] = limits;
   hello["params"] = params;
   hello["handler_limits"] = {{"translation_m", so.limits.handler_translation_m},
@@ -344,13 +344,13 @@ void ConsoleObserver::on_configured(const runtime::SessionView& v) {
   s.rate_window_start = v.clock0_s;
   s.roi_line_spacing = st.spacing[0];
   s.roi_sample_spacing = st.spacing[1];
-  s.every = std::max(1L, std::lround(v.config.controller.palpation.rate_hz / 30.0));
+  s.every = std::max(1L, std::lround(v.config.product.controller.palpation.rate_hz / 30.0));
   console::ServerOptions so;
   so.bind = s.opt.bind;
   so.port = s.opt.port;
   so.web_root = s.opt.web_root;
-  so.urdf = v.config.robot.urdf;
-  so.controller = v.config.controller;
+  so.urdf = v.config.product.robot.urdf;
+  so.controller = v.config.product.controller;
   so.limits.lines = v.frame_template.lines;
   so.limits.samples = v.frame_template.samples;
   so.limits.handler_timeout_s = s.opt.handler_timeout_s;

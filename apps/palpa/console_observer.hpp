@@ -28,9 +28,7 @@ struct ConsoleOptions {
   /// a real 1 kHz device): a browser on a loaded machine is not a 1 kHz
   /// device. README "The web console" says why this stays safe.
   double handler_timeout_s = kDefaultHandlerTimeout_s;
-  static constexpr double kDefaultHandlerTimeout_s = 0.5;
-  static constexpr double kMinHandlerTimeout_s = 0.02; ///< one handler period (50 Hz)
-  static constexpr double kMaxHandlerTimeout_s = 1.0;
+  static constexpr double kDefaultHandlerTimeout_s = runtime::ConsoleSetup{}.handler_timeout_s;
 };
 
 class ConsoleObserver final : public runtime::SessionObserver {

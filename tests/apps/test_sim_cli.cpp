@@ -97,7 +97,7 @@ TEST(SimCli, BadInputIsNamedAndExitsNonZero) {
            Case{"sim --scenario " + kScenario + " --set control.f0_N=-2" + out, "control.f0_N"},
            Case{"sim --scenario " + kScenario + " --set nonsense" + out, "KEY.PATH=VALUE"},
            Case{"sim --scenario " + kScenario + " --set robot.urdf=missing.urdf" + out, "missing.urdf"},
-           Case{"sim --scenario " + kScenario + " --set robot.phantom_top_center_br_m=[2.5,0,0]" + out,
+           Case{"sim --scenario " + kScenario + " --set placement.phantom_top_center_br_m=[2.5,0,0]" + out,
                 "not reachable"},
            Case{"sim --scenario " + kScenario + " --fault meteor:1:1" + out, "unknown name 'meteor'"},
            Case{"sim --scenario " + kScenario + " --fault force_spike:1:1" + out, "needs a magnitude > 0 N"},
@@ -145,7 +145,7 @@ TEST(SimCli, SecondRobotRunsTheSameScenario) {
   const auto r =
       test::run_palpa("sim --scenario " + kScenario + " --set robot.urdf=" + std::string(PALPA_SOURCE_DIR) +
                       "/robots/ur5e.urdf" + " --set 'robot.q_seed=[0,-1.5708,1.5708,-1.5708,-1.5708,0]'" +
-                      " --set 'robot.phantom_top_center_br_m=[-0.49,-0.13,0.15]'" +
+                      " --set 'placement.phantom_top_center_br_m=[-0.49,-0.13,0.15]'" +
                       " --duration 4 --no-figures --out " + (d.path() / "run").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto s = summary(d.path() / "run");

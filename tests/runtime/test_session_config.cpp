@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "palpa/io/yaml_section.hpp"
+#include "palpa/runtime/product_setup.hpp"
 #include "palpa/runtime/session_config.hpp"
 
 using namespace palpa;
@@ -33,25 +35,27 @@ std::string with(const std::string& key, const std::string& value) {
 TEST(SessionConfig, PaperScenarioLoadsWithItsStatedValues) {
   const auto c = runtime::load_session_config(kScenario);
   EXPECT_DOUBLE_EQ(c.duration_s, 190.5);
-  EXPECT_DOUBLE_EQ(c.controller.palpation.f0_N, 5.0);
-  EXPECT_DOUBLE_EQ(c.controller.palpation.delta_f_N, 3.0);
-  EXPECT_DOUBLE_EQ(c.controller.palpation.period_s, 2.0);
-  EXPECT_DOUBLE_EQ(c.timeline.teleoperation_button_s, 13.0);
-  EXPECT_DOUBLE_EQ(c.timeline.haptic_button_s, 52.0);
-  EXPECT_EQ(c.timeline.haptic_path.positions, 110);
-  EXPECT_EQ(c.timeline.haptic_path.repetitions, 50);
-  EXPECT_DOUBLE_EQ(c.timeline.haptic_path.duration_s(), 137.5);
-  EXPECT_EQ(c.timeline.handler_segments.size(), 9u);
+  EXPECT_DOUBLE_EQ(c.product.controller.palpation.f0_N, 5.0);
+  EXPECT_DOUBLE_EQ(c.product.controller.palpation.delta_f_N, 3.0);
+  EXPECT_DOUBLE_EQ(c.product.controller.palpation.period_s, 2.0);
+  EXPECT_DOUBLE_EQ(c.world.timeline.teleoperation_button_s, 13.0);
+  EXPECT_DOUBLE_EQ(c.world.timeline.haptic_button_s, 52.0);
+  EXPECT_EQ(c.world.timeline.haptic_path.positions, 110);
+  EXPECT_EQ(c.world.timeline.haptic_path.repetitions, 50);
+  EXPECT_DOUBLE_EQ(c.world.timeline.haptic_path.duration_s(), 137.5);
+  EXPECT_EQ(c.world.timeline.handler_segments.size(), 9u);
   EXPECT_EQ(c.handler_stops_s().size(), 9u);
-  EXPECT_TRUE(fs::exists(c.robot.urdf)) << c.robot.urdf; // resolved next to the scenario
-  EXPECT_EQ(c.elasto.sequence.pairing, elasto::Pairing::band);
-  EXPECT_EQ(c.elasto.estimator.method, elasto::Method::plain); // the paper scenario keeps the plain NCC
-  EXPECT_EQ(runtime::load_session_config(kScenario, {{"elasto.method", "robust"}}).elasto.estimator.method,
-            elasto::Method::robust);
-  EXPECT_EQ(c.world.probe.samples, 5120);
-  EXPECT_TRUE(c.faults.empty());
+  EXPECT_TRUE(fs::exists(c.product.robot.urdf)) << c.product.robot.urdf; // resolved next to the scenario
+  EXPECT_EQ(c.product.elasto.sequence.pairing, elasto::Pairing::band);
+  EXPECT_EQ(c.product.elasto.estimator.method,
+            elasto::Method::plain); // the paper scenario keeps the plain NCC
+  EXPECT_EQ(
+      runtime::load_session_config(kScenario, {{"elasto.method", "robust"}}).product.elasto.estimator.method,
+      elasto::Method::robust);
+  EXPECT_EQ(c.world.scenario.probe.samples, 5120);
+  EXPECT_TRUE(c.world.faults.empty());
   // The session ends after the last repetition.
-  EXPECT_GE(c.duration_s, c.timeline.haptic_path.start_s + c.timeline.haptic_path.duration_s());
+  EXPECT_GE(c.duration_s, c.world.timeline.haptic_path.start_s + c.world.timeline.haptic_path.duration_s());
 }
 
 TEST(SessionConfig, OverridesReplaceAndCreateKeys) {
@@ -60,10 +64,11 @@ TEST(SessionConfig, OverridesReplaceAndCreateKeys) {
       {runtime::parse_override("control.f0_N=4.5"), runtime::parse_override("robot.q_seed=[0,0,0,0,0,0]"),
        runtime::parse_override("control.online_stiffness.enabled=true"),
        runtime::parse_override("phantom.background_modulus_pa=30000")});
-  EXPECT_DOUBLE_EQ(c.controller.palpation.f0_N, 4.5);
-  EXPECT_EQ(c.robot.q_seed, std::vector<double>(6, 0.0));
-  EXPECT_TRUE(c.online_stiffness);
-  EXPECT_DOUBLE_EQ(c.world.phantom.background_modulus_pa, 30000.0); // the world sections see them too
+  EXPECT_DOUBLE_EQ(c.product.controller.palpation.f0_N, 4.5);
+  EXPECT_EQ(c.product.robot.q_seed, std::vector<double>(6, 0.0));
+  EXPECT_TRUE(c.product.online_stiffness);
+  EXPECT_DOUBLE_EQ(c.world.scenario.phantom.background_modulus_pa,
+                   30000.0); // the world sections see them too
 }
 
 // Every product option reaches its params struct from the YAML (issue 16, item 6).
@@ -72,32 +77,34 @@ TEST(SessionConfig, EveryProductOptionIsReachable) {
   const auto c = runtime::load_session_config(
       kScenario,
       {o("control.paper_literal_L_theta_u=true"), o("control.pinv_relative_tolerance=1e-8"),
-       o("control.online_stiffness.min_force_N=0.8"), o("haptic.paper_literal_force=true"),
-       o("haptic.plain_mean=true"), o("haptic.min_confidence=0.6"), o("haptic.axis_sign_x=-1"),
-       o("haptic.fade_s=0.5"), o("haptic.reference_modulus_Pa=4000"), o("elasto.interpolator=parabolic"),
+       o("control.online_stiffness.min_force_N=0.8"), o("haptics.paper_literal_force=true"),
+       o("haptics.plain_mean=true"), o("haptics.min_confidence=0.6"), o("haptics.axis_sign_x=-1"),
+       o("haptics.fade_s=0.5"), o("haptics.reference_modulus_Pa=4000"), o("elasto.interpolator=parabolic"),
        o("elasto.pool_half_lines=2"), o("elasto.max_guided_steps=6"), o("elasto.persistence_weight=0.5"),
        o("supervisor.workspace_min_br=[0.3, -0.2, 0.0]"), o("supervisor.workspace_max_br=[0.7, 0.2, 0.4]")});
-  EXPECT_TRUE(c.controller.teleoperation.paper_literal_L_theta_u);
-  EXPECT_DOUBLE_EQ(c.controller.pinv_relative_tolerance, 1e-8);
-  EXPECT_DOUBLE_EQ(c.stiffness_estimator.min_force_N, 0.8);
-  EXPECT_TRUE(c.renderer.paper_literal_force);
-  EXPECT_TRUE(c.virtual_probe.plain_mean);
-  EXPECT_DOUBLE_EQ(c.virtual_probe.min_confidence, 0.6);
-  EXPECT_DOUBLE_EQ(c.virtual_probe.axis_sign_x, -1.0);
-  EXPECT_DOUBLE_EQ(c.renderer.fade_s, 0.5);
-  EXPECT_DOUBLE_EQ(c.stiffness.reference_modulus_Pa, 4000.0);
-  EXPECT_EQ(c.elasto.estimator.interpolator, elasto::Interpolator::parabolic);
-  EXPECT_EQ(c.elasto.estimator.pool_half_lines, 2);
-  EXPECT_EQ(c.elasto.estimator.max_guided_steps, 6);
-  EXPECT_DOUBLE_EQ(c.elasto.sequence.persistence_weight, 0.5);
-  EXPECT_TRUE(c.workspace_given);
-  EXPECT_DOUBLE_EQ(c.supervisor.workspace_max_br.z(), 0.4);
+  EXPECT_TRUE(c.product.controller.teleoperation.paper_literal_L_theta_u);
+  EXPECT_DOUBLE_EQ(c.product.controller.pinv_relative_tolerance, 1e-8);
+  EXPECT_DOUBLE_EQ(c.product.stiffness_estimator.min_force_N, 0.8);
+  EXPECT_TRUE(c.product.renderer.paper_literal_force);
+  EXPECT_TRUE(c.product.virtual_probe.plain_mean);
+  EXPECT_DOUBLE_EQ(c.product.virtual_probe.min_confidence, 0.6);
+  EXPECT_DOUBLE_EQ(c.product.virtual_probe.axis_sign_x, -1.0);
+  EXPECT_DOUBLE_EQ(c.product.renderer.fade_s, 0.5);
+  EXPECT_DOUBLE_EQ(c.product.stiffness.reference_modulus_Pa, 4000.0);
+  EXPECT_EQ(c.product.elasto.estimator.interpolator, elasto::Interpolator::parabolic);
+  EXPECT_EQ(c.product.elasto.estimator.pool_half_lines, 2);
+  EXPECT_EQ(c.product.elasto.estimator.max_guided_steps, 6);
+  EXPECT_DOUBLE_EQ(c.product.elasto.sequence.persistence_weight, 0.5);
+  EXPECT_TRUE(c.product.workspace_given);
+  EXPECT_DOUBLE_EQ(c.product.supervisor.workspace_max_br.z(), 0.4);
   // Without the keys the workspace is the scenario's phantom box.
   const auto d = runtime::load_session_config(kScenario);
-  EXPECT_FALSE(d.workspace_given);
-  const double hx = 0.5 * d.world.phantom.size_m.x() + 0.02;
-  EXPECT_NEAR(d.supervisor.workspace_max_br.x() - d.supervisor.workspace_min_br.x(), 2.0 * hx, 1e-12);
-  EXPECT_NEAR(d.supervisor.workspace_max_br.z(), d.robot.phantom_top_center_br_m.z() + 0.20, 1e-12);
+  EXPECT_FALSE(d.product.workspace_given);
+  const double hx = 0.5 * d.world.scenario.phantom.size_m.x() + 0.02;
+  EXPECT_NEAR(d.product.supervisor.workspace_max_br.x() - d.product.supervisor.workspace_min_br.x(), 2.0 * hx,
+              1e-12);
+  EXPECT_NEAR(d.product.supervisor.workspace_max_br.z(), d.world.arm.phantom_top_center_br_m.z() + 0.20,
+              1e-12);
 }
 
 TEST(SessionConfig, NewOptionsAreRangeCheckedByKey) {
@@ -109,18 +116,105 @@ TEST(SessionConfig, NewOptionsAreRangeCheckedByKey) {
   for (const Case& k : {
            Case{"elasto.pool_half_lines", "5", "elasto.pool_half_lines"},
            Case{"elasto.interpolator", "cubic", "one of: parabolic, cosine"},
-           Case{"haptic.axis_sign_y", "0.5", "haptic.axis_sign_y"},
-           Case{"haptic.min_confidence", "2", "haptic.min_confidence"},
-           Case{"haptic.fade_s", "0", "haptic.fade_s"},
-           Case{"haptic.plain_mean", "maybe", "haptic.plain_mean"},
+           Case{"haptics.axis_sign_y", "0.5", "haptics.axis_sign_y"},
+           Case{"haptics.min_confidence", "2", "haptics.min_confidence"},
+           Case{"haptics.fade_s", "0", "haptics.fade_s"},
+           Case{"haptics.plain_mean", "maybe", "haptics.plain_mean"},
            Case{"control.pinv_relative_tolerance", "0", "control.pinv_relative_tolerance"},
            Case{"elasto.max_displacement_m", "1", "elasto.max_displacement_m"},
            Case{"supervisor.workspace_min_br", "[0, 0, 0]", "supervisor.workspace_max_br"}, // both or neither
+           Case{"recorder.queue_rows", "1000", "a power of two"},
+           Case{"recorder.idle_sleep_s", "0", "recorder.idle_sleep_s"},
+           Case{"recorder.log_period_s", "0", "recorder.log_period_s"},
+           Case{"console.handler_timeout_s", "5", "console.handler_timeout_s"},
+           // The sections that mixed the world and the product are gone: a
+           // file that still has them is told which keys exist.
+           Case{"haptic.k_min_N_per_m", "100", "one of the keys"},
+           Case{"robot.phantom_top_center_br_m", "[0.5, 0, 0.1]", "robot.phantom_top_center_br_m"},
+           Case{"haptics.hand_mass_kg", "1", "haptics.hand_mass_kg"},
        }) {
     const std::string msg = with(k.key, k.value);
     EXPECT_NE(msg.find(k.expect), std::string::npos) << k.key << "=" << k.value << " -> '" << msg << "'";
     EXPECT_NE(msg.find("paper.yaml"), std::string::npos) << msg;
   }
+}
+
+TEST(SessionConfig, RecorderConsoleAndHandAreRead) {
+  const auto c = runtime::load_session_config(kScenario, {{"recorder.log_period_s", "0.02"},
+                                                          {"recorder.queue_rows", "4096"},
+                                                          {"recorder.flush_period_s", "2"},
+                                                          {"console.handler_timeout_s", "0.25"},
+                                                          {"hand.mass_kg", "0.8"},
+                                                          {"hand.max_force_N", "6"},
+                                                          {"haptics.max_force_N", "5"},
+                                                          {"placement.start_height_m", "0.01"},
+                                                          {"session.score_every_frames", "4"}});
+  EXPECT_DOUBLE_EQ(c.product.log_period_s, 0.02);
+  EXPECT_EQ(c.product.recorder.queue_rows, 4096u);
+  EXPECT_DOUBLE_EQ(c.product.recorder.flush_period_s, 2.0);
+  EXPECT_DOUBLE_EQ(c.product.console.handler_timeout_s, 0.25);
+  // The device's own force limit (world) and the renderer's (product) are two keys.
+  EXPECT_DOUBLE_EQ(c.world.hand.hand_mass_kg, 0.8);
+  EXPECT_DOUBLE_EQ(c.world.hand.max_force_N, 6.0);
+  EXPECT_DOUBLE_EQ(c.product.renderer.max_force_N, 5.0);
+  EXPECT_DOUBLE_EQ(c.world.arm.start_height_m, 0.01);
+  EXPECT_EQ(c.score_every_frames, 4);
+}
+
+// The product's sections read on their own, as `palpa run` on real devices
+// will: no world section is needed, and the result is the one the full
+// scenario gives.
+TEST(ProductSetup, ReadsTheProductSectionsAlone) {
+  const std::string text = R"(
+robot: {urdf: /robots/x.urdf, q_seed: [0, 0.3], probe_length_m: 0.12}
+control: {f0_N: 4.0, online_stiffness: {enabled: true}}
+supervisor: {force_ceiling_N: 15, workspace_min_br: [0, 0, 0], workspace_max_br: [1, 1, 1]}
+haptics: {k_max_N_per_m: 2000, max_force_N: 7}
+elasto: {method: robust}
+recorder: {log_period_s: 0.005}
+console: {handler_timeout_s: 0.3}
+)";
+  const io::YamlSection top(io::load_yaml(text, "devices.yaml"), "devices.yaml", "",
+                            runtime::product_sections());
+  runtime::ProductSetup p;
+  runtime::read_product_setup(top, "/base", p);
+  p.validate("devices.yaml");
+  EXPECT_EQ(p.robot.urdf, std::filesystem::path("/robots/x.urdf"));
+  EXPECT_DOUBLE_EQ(p.robot.probe_length_m, 0.12);
+  EXPECT_DOUBLE_EQ(p.controller.palpation.f0_N, 4.0);
+  EXPECT_TRUE(p.online_stiffness);
+  EXPECT_TRUE(p.workspace_given);
+  EXPECT_DOUBLE_EQ(p.supervisor.force_ceiling_N, 15.0);
+  EXPECT_DOUBLE_EQ(p.stiffness.k_max_N_per_m, 2000.0);
+  EXPECT_DOUBLE_EQ(p.renderer.max_force_N, 7.0);
+  EXPECT_EQ(p.elasto.estimator.method, elasto::Method::robust);
+  EXPECT_DOUBLE_EQ(p.log_period_s, 0.005);
+  EXPECT_DOUBLE_EQ(p.console.handler_timeout_s, 0.3);
+  // A world section is not a product key.
+  const std::string msg = error_of([] {
+    const io::YamlSection t(io::load_yaml("hand: {mass_kg: 1}", "devices.yaml"), "devices.yaml", "",
+                            runtime::product_sections());
+  });
+  EXPECT_NE(msg.find("hand"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("devices.yaml"), std::string::npos) << msg;
+  // The full scenario's product part equals the same sections read alone.
+  const auto full = runtime::load_session_config(kScenario);
+  const YAML::Node root = YAML::LoadFile(kScenario.string());
+  YAML::Node product(YAML::NodeType::Map);
+  for (const auto& k : runtime::product_sections()) {
+    if (root[k]) {
+      product[k] = root[k];
+    }
+  }
+  const io::YamlSection alone(product, "paper-product", "", runtime::product_sections());
+  runtime::ProductSetup q;
+  runtime::read_product_setup(alone, kScenario.parent_path(), q);
+  EXPECT_EQ(q.robot.urdf, full.product.robot.urdf);
+  EXPECT_EQ(q.robot.q_seed, full.product.robot.q_seed);
+  EXPECT_DOUBLE_EQ(q.controller.palpation.lambda_f_per_s, full.product.controller.palpation.lambda_f_per_s);
+  EXPECT_DOUBLE_EQ(q.stiffness.k_reference_N_per_m, full.product.stiffness.k_reference_N_per_m);
+  EXPECT_DOUBLE_EQ(q.elasto.sequence.band_max_strain, full.product.elasto.sequence.band_max_strain);
+  EXPECT_DOUBLE_EQ(q.supervisor.max_indentation_m, full.product.supervisor.max_indentation_m);
 }
 
 TEST(SessionConfig, MalformedOverridesAreRejected) {
@@ -154,7 +248,7 @@ TEST(SessionConfig, BadValuesNameTheFileTheKeyAndWhatIsExpected) {
            Case{"robot.urdf", "''", "robot.urdf"},
            Case{"sensor.com_s_m", "[0, 0]", "sensor.com_s_m"},
            Case{"session.seed", "-3", "session.seed"},
-           Case{"haptic.k_min_N_per_m", "3000", "haptic.k_min_N_per_m"},
+           Case{"haptics.k_min_N_per_m", "3000", "haptics.k_min_N_per_m"},
            Case{"elasto.band_min_strain", "0.05", "elasto.band_min_strain"},
            Case{"faults", "[{type: force_spike, start_s: 1, duration_s: 1}]", "magnitude"},
            Case{"faults", "[{type: meteor, start_s: 1, duration_s: 1}]", "faults[0].type"},
@@ -165,7 +259,7 @@ TEST(SessionConfig, BadValuesNameTheFileTheKeyAndWhatIsExpected) {
            Case{"supervisor.max_consecutive_overruns", "0", "supervisor.max_consecutive_overruns"},
            Case{"supervisor.robot_timeout_s", "-1", "supervisor.robot_timeout_s"},
            Case{"supervisor.release_force_N", "30", "release_force_N"},
-           Case{"robot.command_timeout_s", "0", "robot.command_timeout_s"},
+           Case{"arm.command_timeout_s", "0", "arm.command_timeout_s"},
            Case{"operator.resets_s", "[-1]", "operator.resets_s"},
            Case{"elasto.min_valid_fraction", "2", "elasto.min_valid_fraction"},
        }) {
@@ -179,11 +273,11 @@ TEST(SessionConfig, FaultEntriesAreParsed) {
   const auto c = runtime::load_session_config(
       kScenario, {{"faults", "[{type: force_spike, start_s: 20, duration_s: 0.01, magnitude: 30},"
                              " {type: rf_dropout, start_s: 60, duration_s: 0.5}]"}});
-  ASSERT_EQ(c.faults.size(), 2u);
-  EXPECT_EQ(c.faults[0].type, runtime::FaultType::force_spike);
-  EXPECT_DOUBLE_EQ(c.faults[0].magnitude, 30.0);
-  EXPECT_EQ(c.faults[1].type, runtime::FaultType::rf_dropout);
-  EXPECT_DOUBLE_EQ(c.faults[1].start_s, 60.0);
+  ASSERT_EQ(c.world.faults.size(), 2u);
+  EXPECT_EQ(c.world.faults[0].type, runtime::FaultType::force_spike);
+  EXPECT_DOUBLE_EQ(c.world.faults[0].magnitude, 30.0);
+  EXPECT_EQ(c.world.faults[1].type, runtime::FaultType::rf_dropout);
+  EXPECT_DOUBLE_EQ(c.world.faults[1].start_s, 60.0);
 }
 
 TEST(SessionConfig, MissingFileAndBadYamlAreNamed) {

@@ -74,7 +74,7 @@ FaultRun run(const std::string& name, double duration_s, double reset_s, const s
   fs::remove_all(dir);
   runtime::SessionConfig cfg = runtime::load_session_config(
       fs::path(PALPA_SOURCE_DIR) / "scenarios" / "paper.yaml", timeline(duration_s, reset_s));
-  cfg.faults.push_back(runtime::parse_fault(fault));
+  cfg.world.faults.push_back(runtime::parse_fault(fault));
   runtime::SessionOptions o;
   o.out_dir = dir;
   o.log_every_tick = true;

@@ -1,6 +1,10 @@
 # The paper's experiment (Section IV), the default scenario of `palpa sim`.
-# Units are SI; every key is optional and range-checked (src/palpa/sim/scenario.hpp
-# for the world sections, src/palpa/runtime/session_config.hpp for the others).
+# Units are SI; every key is optional and range-checked. Three groups of sections:
+#   the simulated world: phantom, probe, pose, fem, rf (src/palpa/sim/scenario.hpp),
+#     placement, arm, sensor, hand, operator, faults (src/palpa/runtime/session_config.hpp);
+#   the product, the same on real devices: robot, calibration, control, supervisor,
+#     realtime, haptics, elasto, recorder, console (src/palpa/runtime/product_setup.hpp);
+#   the run: session, snapshots.
 #
 # Timeline (t = 0 after the start-up gravity/bias calibration):
 #   0 s       palpation engaged, probe 5 mm above the phantom: approach and contact
@@ -11,6 +15,7 @@
 #             ROI follows a square path, 110 positions at 40 per second, 50 times
 #             (IV-B, Fig. 8-9), until 190.5 s
 
+# ---- the simulated world ----
 # Phantom (ABDFAN-like): soft background, three stiff "cysts", one hypoechoic.
 # Frame: origin at the top-surface centre, y down (depth), x lateral, z elevation.
 phantom:
@@ -43,27 +48,38 @@ rf:
   frame_rate_hz: 40
   seed: 20261213
 
-session:
-  duration_s: 190.5
-  log_period_s: 0.01
-  seed: 1
-
-robot:                      # Viper s850, phantom in front of it on the table
-  urdf: ../robots/viper_s850.urdf
-  q_seed: [0.0, 0.3, 0.6, 0.0, 0.67, 0.0]   # elbow up, flange facing down
+placement:                  # the phantom in front of the robot on the table
   phantom_top_center_br_m: [0.50, 0.0, 0.10]
   start_height_m: 0.005
-  sensor_offset_m: 0.03
-  probe_length_m: 0.15
-  actuator_time_constant_s: 0.01
 
-sensor:                     # ATI Gamma-like, with the probe and its holder
+arm: {actuator_time_constant_s: 0.01, command_timeout_s: 0.01}   # the simulated arm
+
+sensor:                     # ATI Gamma-like, with the probe and its holder: the true load
   mass_kg: 0.62
   com_s_m: [0.002, -0.003, 0.065]
   force_bias_N: [0.8, -0.5, 1.2]
   torque_bias_Nm: [0.02, -0.01, 0.015]
   force_noise_N: 0.03
   torque_noise_Nm: 0.002
+
+hand:                       # the simulated hand on a Virtuose 6D-like device
+  mass_kg: 0.6
+  stiffness_N_per_m: 300
+  damping_N_s_per_m: 19
+  max_force_N: 8.5
+
+# ---- the run ----
+session:
+  duration_s: 190.5
+  seed: 1
+  score_every_frames: 8     # SNRe/CNR against the simulator's truth on every 8th frame
+
+# ---- the product ----
+robot:                      # Viper s850 (kinematics) and the tool on its flange
+  urdf: ../robots/viper_s850.urdf
+  q_seed: [0.0, 0.3, 0.6, 0.0, 0.67, 0.0]   # elbow up, flange facing down
+  sensor_offset_m: 0.03
+  probe_length_m: 0.15
 
 calibration: {tilt_rad: 0.35, move_s: 0.4, settle_s: 0.15, average_s: 0.1}
 
@@ -84,11 +100,9 @@ supervisor:
   max_linear_speed_m_per_s: 0.05
   max_angular_speed_rad_per_s: 0.5
   max_tilt_rad: 0.6
+  max_indentation_m: 0.014   # below the first contact (1 N): the phantom gives ~15 N there
 
-haptic:                     # Virtuose 6D-like device, simulated hand
-  hand_mass_kg: 0.6
-  hand_stiffness_N_per_m: 300
-  hand_damping_N_s_per_m: 19
+haptics:                    # the renderer (Eq. 14-18, DESIGN.md "Decisions")
   max_force_N: 8.5
   k_reference_N_per_m: 300
   k_min_N_per_m: 50
@@ -98,6 +112,7 @@ haptic:                     # Virtuose 6D-like device, simulated hand
   motion_scale: 1.0
 
 elasto:
+  method: plain             # plain NCC in the loop (README: "Elastography estimators")
   window_length_m: 0.002
   window_overlap: 0.8
   strain_kernel_length_m: 0.003
@@ -106,8 +121,11 @@ elasto:
   band_min_strain: 0.004
   band_max_strain: 0.012
   history_frames: 16
-  score_every_frames: 8
 
+recorder: {log_period_s: 0.01}   # telemetry.csv row period (--log-every-tick: 1 kHz)
+console: {handler_timeout_s: 0.5} # --ui: the virtual handler's watchdog (README "The web console")
+
+# ---- the simulated world: the scripted operator (palpa sim --ui: the person at the console) ----
 operator:
   palpation_start_s: 0.0
   teleoperation_button_s: 13.0
@@ -132,4 +150,12 @@ operator:
     push_ramp_s: 0.5
     roi_start_depth_m: 0.033 # top-left corner: central line, 33 mm below the apex (the right edge crosses the 160 kPa inclusion at its centre, ~43 mm below the indenting apex)
 
+  resets_s: []              # operator reset presses (leave SafeStop to Idle, clear degraded states)
+
+# ---- the run ----
 snapshots: [4.0, 11.0, 18.0, 26.0, 50.0, 53.2, 53.8, 54.4, 55.0, 55.6, 120.0, 189.0]
+
+# ---- the simulated world: faults ----
+# Fault injection (README "Safety and fault injection"); also `palpa sim --fault NAME:START:DURATION[:MAG]`.
+# e.g. - {type: force_spike, start_s: 20.0, duration_s: 0.02, magnitude: 30.0}
+faults: []

@@ -49,7 +49,7 @@ Phase phase_of(Mode mode, bool oscillating) {
 void apply_options(SessionConfig& cfg, const SessionOptions& opt) {
   if (opt.seed) {
     cfg.seed = *opt.seed;
-    cfg.world.rf.seed = *opt.seed;
+    cfg.world.scenario.rf.seed = *opt.seed;
   }
   if (opt.duration_s) {
     if (!(std::isfinite(*opt.duration_s) && *opt.duration_s > 0.0)) {
@@ -64,16 +64,16 @@ void apply_options(SessionConfig& cfg, const SessionOptions& opt) {
 ProductConfig product_config(const SessionConfig& cfg, const SimWorld& world,
                              const control::GravityCalibration& calib) {
   ProductConfig p;
-  p.controller = cfg.controller;
-  p.online_stiffness = cfg.online_stiffness;
-  p.stiffness_estimator = cfg.stiffness_estimator;
+  p.controller = cfg.product.controller;
+  p.online_stiffness = cfg.product.online_stiffness;
+  p.stiffness_estimator = cfg.product.stiffness_estimator;
   p.stiffness_axis_br = geometry::rotation(world.br_M_cp_start()).col(1);
-  p.supervisor = cfg.supervisor;
-  p.supervisor.contact_force_N = cfg.contact_threshold_N;
-  p.contact_threshold_N = cfg.contact_threshold_N;
-  p.renderer = cfg.renderer;
-  p.stiffness = cfg.stiffness;
-  p.virtual_probe = cfg.virtual_probe;
+  p.supervisor = cfg.product.supervisor;
+  p.supervisor.contact_force_N = cfg.product.contact_threshold_N;
+  p.contact_threshold_N = cfg.product.contact_threshold_N;
+  p.renderer = cfg.product.renderer;
+  p.stiffness = cfg.product.stiffness;
+  p.virtual_probe = cfg.product.virtual_probe;
   p.s_M_cp = world.s_M_cp();
   p.calibration = calib;
   return p;
@@ -82,7 +82,7 @@ ProductConfig product_config(const SessionConfig& cfg, const SimWorld& world,
 /// The haptic ROI starts on the central scan line, roi_start_depth_m below the apex.
 ImagingGeometry imaging_geometry(const SessionConfig& cfg, const io::RfFrame& tpl,
                                  const io::FloatMap& strain) {
-  const double depth = cfg.timeline.haptic_path.roi_start_depth_m;
+  const double depth = cfg.world.timeline.haptic_path.roi_start_depth_m;
   return {haptics::GridGeometry::of(strain), 0.5 * (tpl.lines - 1), depth / tpl.geometry.axial_resolution_m,
           depth};
 }
@@ -283,16 +283,18 @@ public:
   Timeline(const SessionConfig& cfg, const SessionOptions& opt, SimWorld& world, ImagingPipeline& imaging,
            ControlLoop& loop, TruthScorer& scorer, SnapshotWriter& snaps, RfRecordingObserver* rf_rec)
       : cfg_(cfg), opt_(opt), world_(world), imaging_(imaging), loop_(loop), scorer_(scorer), snaps_(snaps),
-        rf_rec_(rf_rec), obs_(opt.observer), realtime_(opt.realtime), scripted_(cfg.timeline),
-        reactions_(world.faults()), dt_(1.0 / cfg.controller.palpation.rate_hz), clock0_(world.clock0()),
+        rf_rec_(rf_rec), obs_(opt.observer), realtime_(opt.realtime), scripted_(cfg.world.timeline),
+        reactions_(world.faults()), dt_(1.0 / cfg.product.controller.palpation.rate_hz),
+        clock0_(world.clock0()),
         // A console session without --duration runs until stopped.
-        ticks_(std::isfinite(cfg.duration_s) ? std::lround(cfg.duration_s * cfg.controller.palpation.rate_hz)
-                                             : std::numeric_limits<long>::max()),
-        log_every_(opt.log_every_tick
-                       ? 1
-                       : std::max(1L, std::lround(cfg.log_period_s * cfg.controller.palpation.rate_hz))),
+        ticks_(std::isfinite(cfg.duration_s)
+                   ? std::lround(cfg.duration_s * cfg.product.controller.palpation.rate_hz)
+                   : std::numeric_limits<long>::max()),
+        log_every_(opt.log_every_tick ? 1
+                                      : std::max(1L, std::lround(cfg.product.log_period_s *
+                                                                 cfg.product.controller.palpation.rate_hz))),
         snap_times_(cfg.snapshot_times_s), metrics_(metrics_params(cfg)),
-        telemetry_(opt.out_dir / "telemetry.csv") {
+        telemetry_(opt.out_dir / "telemetry.csv", cfg.product.recorder) {
     std::sort(snap_times_.begin(), snap_times_.end());
   }
   void run();
@@ -315,8 +317,8 @@ private:
   static MetricsParams metrics_params(const SessionConfig& cfg) {
     MetricsParams mp;
     mp.handler_stop_s = cfg.handler_stops_s();
-    mp.path_positions = cfg.timeline.haptic_path.positions;
-    mp.repetitions = cfg.timeline.haptic_path.repetitions;
+    mp.path_positions = cfg.world.timeline.haptic_path.positions;
+    mp.repetitions = cfg.world.timeline.haptic_path.repetitions;
     return mp;
   }
   void pace(double t);
@@ -363,7 +365,7 @@ void Timeline::run() {
   // Real-time scheduling for this (the control) thread in paced runs, after
   // every worker thread exists (threads created later would inherit it).
   if (realtime_) {
-    rt_ = make_current_thread_realtime(cfg_.realtime);
+    rt_ = make_current_thread_realtime(cfg_.product.realtime);
     if (opt_.progress != nullptr) {
       *opt_.progress << "sim: " << rt_.describe() << '\n';
     }
@@ -527,7 +529,7 @@ void Timeline::record(double t, FaultMask injected, double f_true, const TickOut
   const SupervisorOutput& so = lo.supervisor;
   const auto& pp = loop_.controller_params().palpation;
   const bool engaged = loop_.controller().engaged();
-  const bool oscillating = engaged && t - cfg_.timeline.palpation_start_s >= pp.oscillation_delay_s;
+  const bool oscillating = engaged && t - cfg_.world.timeline.palpation_start_s >= pp.oscillation_delay_s;
   if (engaged && co.status == control::ControlStatus::ok && mode != Mode::safe_stop) {
     metrics_.force_sample(phase_of(mode, oscillating), co.e_f_N);
   }
@@ -569,7 +571,7 @@ void Timeline::record(double t, FaultMask injected, double f_true, const TickOut
 /// lock-step (no clock to miss) it waits for room, the telemetry stays complete.
 void Timeline::log_row() noexcept {
   (void)(realtime_ ? telemetry_.push(row_) : telemetry_.push_or_wait(row_));
-  const bool osc = row_.control.t_s - cfg_.timeline.palpation_start_s >=
+  const bool osc = row_.control.t_s - cfg_.world.timeline.palpation_start_s >=
                    loop_.controller_params().palpation.oscillation_delay_s;
   phase_log_.add(row_.control.t_s, row_.control.mode, phase_of(row_.control.mode, osc));
 }
@@ -608,10 +610,10 @@ ReportData report_data(const RunFacts& f) {
   d.simulated_s = f.simulated_s;
   d.wall_s = f.timeline.wall_s();
   d.realtime_paced = false;
-  d.stiffness_mode = cfg.online_stiffness ? "online_rls" : "configured";
+  d.stiffness_mode = cfg.product.online_stiffness ? "online_rls" : "configured";
   d.stiffness_configured_N_per_m = pp.palpation.contact_stiffness_N_per_m;
-  d.stiffness_final_N_per_m =
-      cfg.online_stiffness ? f.loop.stiffness_estimator().stiffness() : d.stiffness_configured_N_per_m;
+  d.stiffness_final_N_per_m = cfg.product.online_stiffness ? f.loop.stiffness_estimator().stiffness()
+                                                           : d.stiffness_configured_N_per_m;
   d.palpation_period_s = pp.palpation.period_s;
   d.f0_N = pp.palpation.f0_N;
   d.delta_f_N = pp.palpation.delta_f_N;
@@ -661,8 +663,8 @@ void add_notes(const RunFacts& f, bool realtime, ReportData& d) {
   d.notes.push_back(
       fmt::format("FEM solves: {} (the section is re-solved when the probe moves by more than {} "
                   "m laterally or {} rad)",
-                  f.world.solves(), f.cfg.world.fem.resolve_lateral_threshold_m,
-                  f.cfg.world.fem.resolve_angle_threshold_rad));
+                  f.world.solves(), f.cfg.world.scenario.fem.resolve_lateral_threshold_m,
+                  f.cfg.world.scenario.fem.resolve_angle_threshold_rad));
   d.notes.push_back(fmt::format("wall time per RF frame: synthesis {:.1f} ms, elastography {:.1f} ms (mean; "
                                 "each on its own thread)",
                                 f.world.rf_ms_per_frame(), d.elasto_ms_per_frame));
@@ -670,7 +672,7 @@ void add_notes(const RunFacts& f, bool realtime, ReportData& d) {
                                 2000.0 * frame_period));
   d.notes.push_back(fmt::format("elastograms not published (valid fraction under {}): {}; smallest valid "
                                 "fraction published: {:.2f}",
-                                f.cfg.elasto.min_valid_fraction, f.imaging.rejected(),
+                                f.cfg.product.elasto.min_valid_fraction, f.imaging.rejected(),
                                 f.imaging.min_published_valid()));
   d.notes.push_back(
       fmt::format("control periods missed: {}; robot command watchdog holding the arm: {} ticks",
@@ -717,8 +719,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   const auto setup0 = WallClock::now();
   SimWorld world(cfg);
   const io::RfFrame frame_tpl = world.scanner().frame_template();
-  ImagingPipeline imaging({cfg.elasto.estimator, cfg.elasto.sequence, cfg.elasto.min_valid_fraction},
-                          frame_tpl);
+  ImagingPipeline imaging(
+      {cfg.product.elasto.estimator, cfg.product.elasto.sequence, cfg.product.elasto.min_valid_fraction},
+      frame_tpl);
   const io::FloatMap& strain_tpl = imaging.strain_template();
   TruthScorer scorer(cfg, frame_tpl, strain_tpl, world.start_solution());
   SnapshotWriter snaps(opt.out_dir, frame_tpl, strain_tpl);
@@ -746,7 +749,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   timeline.run();
   timeline.telemetry().close(); // drains and flushes; throws naming the file
 
-  const double simulated_s = static_cast<double>(timeline.tick()) * (1.0 / cfg.controller.palpation.rate_hz);
+  const double simulated_s =
+      static_cast<double>(timeline.tick()) * (1.0 / cfg.product.controller.palpation.rate_hz);
   const RunFacts facts{cfg,
                        world,
                        imaging,

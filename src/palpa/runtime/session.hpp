@@ -120,7 +120,7 @@ struct SessionOptions {
   std::optional<double> duration_s;        ///< cuts the timeline short
   std::optional<std::uint64_t> seed;       ///< replaces session.seed and rf.seed
   bool realtime = false;                   ///< pace against the wall clock
-  bool log_every_tick = false;             ///< 1 kHz telemetry instead of session.log_period_s
+  bool log_every_tick = false;             ///< 1 kHz telemetry instead of recorder.log_period_s
   bool figures = true;                     ///< run gnuplot for the PNG figures
   const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
   std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set

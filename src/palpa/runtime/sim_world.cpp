@@ -39,7 +39,7 @@ Matrix4 sensor_to_probe(const RobotSetup& r) {
 
 /// The phantom frame in the robot base: origin at the top-surface centre,
 /// x_ph = x_br, y_ph = −z_br (depth), z_ph = y_br.
-Matrix4 base_to_phantom(const RobotSetup& r) {
+Matrix4 base_to_phantom(const ArmSetup& r) {
   Matrix3 br_R_ph;
   br_R_ph << 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0;
   return geometry::make_pose(br_R_ph, r.phantom_top_center_br_m);
@@ -60,16 +60,16 @@ std::vector<Vector3> calibration_poses(double a) {
 
 kinematics::JointVector ik_seed(const SessionConfig& cfg, const kinematics::RobotKinematics& kin) {
   kinematics::JointVector seed = kinematics::JointVector::Zero(kin.dof());
-  if (cfg.robot.q_seed.empty()) {
+  if (cfg.product.robot.q_seed.empty()) {
     return seed;
   }
-  if (static_cast<int>(cfg.robot.q_seed.size()) != kin.dof()) {
+  if (static_cast<int>(cfg.product.robot.q_seed.size()) != kin.dof()) {
     throw io::ConfigError(fmt::format("{}: key 'robot.q_seed' has {} values: expected {} for {}",
-                                      cfg.source.string(), cfg.robot.q_seed.size(), kin.dof(),
-                                      cfg.robot.urdf.string()));
+                                      cfg.source.string(), cfg.product.robot.q_seed.size(), kin.dof(),
+                                      cfg.product.robot.urdf.string()));
   }
   for (int i = 0; i < kin.dof(); ++i) {
-    seed(i) = cfg.robot.q_seed[static_cast<std::size_t>(i)];
+    seed(i) = cfg.product.robot.q_seed[static_cast<std::size_t>(i)];
   }
   return seed;
 }
@@ -163,59 +163,61 @@ void ScriptedOperatorPort::on_tick(ControlLoop& loop, const TickOutput& sensed) 
 // ---- the world ------------------------------------------------------------------
 
 SimWorld::SimWorld(const SessionConfig& cfg)
-    : cfg_(cfg), faults_(cfg.faults), dt_(1.0 / cfg.controller.palpation.rate_hz),
-      s_M_cp_(sensor_to_probe(cfg.robot)),
-      e_M_s_(geometry::make_pose(Matrix3::Identity(), Vector3(0.0, 0.0, cfg.robot.sensor_offset_m))),
-      br_M_ph_(base_to_phantom(cfg.robot)), ph_M_br_(geometry::inverse(br_M_ph_)),
-      solver_(cfg.world.probe, cfg.world.fem), rf_stage_([this] { rf_work(); }) {
-  const sim::Scenario& world = cfg.world;
+    : cfg_(cfg), faults_(cfg.world.faults), dt_(1.0 / cfg.product.controller.palpation.rate_hz),
+      s_M_cp_(sensor_to_probe(cfg.product.robot)),
+      e_M_s_(geometry::make_pose(Matrix3::Identity(), Vector3(0.0, 0.0, cfg.product.robot.sensor_offset_m))),
+      br_M_ph_(base_to_phantom(cfg.world.arm)), ph_M_br_(geometry::inverse(br_M_ph_)),
+      solver_(cfg.world.scenario.probe, cfg.world.scenario.fem), rf_stage_([this] { rf_work(); }) {
+  const sim::Scenario& world = cfg.world.scenario;
   // Start pose: apex above the scenario's probe position, facing down.
   ph_M_cp_start_.linear() =
       Eigen::AngleAxisd(world.pose.yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
   ph_M_cp_start_.translation() =
-      Eigen::Vector3d(world.pose.lateral_m, -cfg.robot.start_height_m, world.pose.elevation_m);
+      Eigen::Vector3d(world.pose.lateral_m, -cfg.world.arm.start_height_m, world.pose.elevation_m);
   br_M_cp_start_ = br_M_ph_ * ph_M_cp_start_.matrix();
-  kin_ = kinematics::RobotKinematics::load_urdf(cfg.robot.urdf, cfg.robot.base_link, cfg.robot.tip_link);
+  kin_ = kinematics::RobotKinematics::load_urdf(cfg.product.robot.urdf, cfg.product.robot.base_link,
+                                                cfg.product.robot.tip_link);
   const auto ik = kinematics::inverse_kinematics(*kin_, br_M_cp_start_ * geometry::inverse(e_M_s_ * s_M_cp_),
                                                  ik_seed(cfg, *kin_));
   if (!ik.converged) {
     throw io::ConfigError(fmt::format(
-        "{}: the start pose (probe {} m above the phantom at robot.phantom_top_center_br_m) is not reachable "
+        "{}: the start pose (probe {} m above the phantom at placement.phantom_top_center_br_m) is not "
+        "reachable "
         "by {} from robot.q_seed: IK error {:.3g} m, {:.3g} rad; move the phantom or give a better seed",
-        cfg.source.string(), cfg.robot.start_height_m, cfg.robot.urdf.string(), ik.position_error_m,
-        ik.rotation_error_rad));
+        cfg.source.string(), cfg.world.arm.start_height_m, cfg.product.robot.urdf.string(),
+        ik.position_error_m, ik.rotation_error_rad));
   }
   sim::SimulatedRobotParams rp;
-  rp.urdf = cfg.robot.urdf;
-  rp.base_link = cfg.robot.base_link;
-  rp.tip_link = cfg.robot.tip_link;
+  rp.urdf = cfg.product.robot.urdf;
+  rp.base_link = cfg.product.robot.base_link;
+  rp.tip_link = cfg.product.robot.tip_link;
   rp.e_M_s = e_M_s_;
   rp.s_M_cp = s_M_cp_;
   rp.q0 = ik.q;
-  rp.actuator_time_constant_s = cfg.robot.actuator_time_constant_s;
-  rp.dls = cfg.robot.dls;
-  rp.command_timeout_s = cfg.robot.command_timeout_s;
+  rp.actuator_time_constant_s = cfg.world.arm.actuator_time_constant_s;
+  rp.dls = cfg.product.robot.dls;
+  rp.command_timeout_s = cfg.world.arm.command_timeout_s;
   robot_ = std::make_unique<sim::SimulatedRobot>(rp);
   robot_->configure();
 
   sim::SimulatedForceSensorParams fp;
   fp.s_M_cp = s_M_cp_;
-  fp.load = cfg.load;
-  fp.force_noise_N = cfg.force_noise_N;
-  fp.torque_noise_Nm = cfg.torque_noise_Nm;
+  fp.load = cfg.world.load;
+  fp.force_noise_N = cfg.world.force_noise_N;
+  fp.torque_noise_Nm = cfg.world.torque_noise_Nm;
   fp.seed = static_cast<unsigned>(cfg.seed & 0xffffffffU);
   sensor_ = std::make_unique<sim::SimulatedForceSensor>(fp);
   sensor_->configure();
 
   // The timeline starts once the calibration is done.
-  const CalibrationSetup& cal = cfg.calibration;
+  const CalibrationSetup& cal = cfg.product.calibration;
   const double per_pose_s = cal.move_s + cal.settle_s + cal.average_s;
   const double t0 = per_pose_s * static_cast<double>(calibration_poses(cal.tilt_rad).size());
-  cal_ticks_ = std::lround(t0 * cfg.controller.palpation.rate_hz);
+  cal_ticks_ = std::lround(t0 * cfg.product.controller.palpation.rate_hz);
   clock0_ = static_cast<double>(cal_ticks_) * dt_;
 
-  op_ = std::make_unique<ScriptedOperator>(cfg.timeline, clock0_);
-  haptic_ = std::make_unique<sim::SimulatedHaptic>(cfg.hand, *op_);
+  op_ = std::make_unique<ScriptedOperator>(cfg.world.timeline, clock0_);
+  haptic_ = std::make_unique<sim::SimulatedHaptic>(cfg.world.hand, *op_);
   haptic_->configure();
   scanner_ = std::make_unique<sim::SimulatedScanner>(world);
   scanner_->configure();
@@ -230,7 +232,7 @@ SimWorld::SimWorld(const SessionConfig& cfg)
 
 std::shared_ptr<const sim::ContactSolution> SimWorld::solve(const Eigen::Isometry3d& ph_M_cp) {
   auto s = std::make_shared<sim::ContactSolution>();
-  solver_.solve(cfg_.world.phantom, ph_M_cp, *s);
+  solver_.solve(cfg_.world.scenario.phantom, ph_M_cp, *s);
   ++solves_;
   return s;
 }
@@ -254,8 +256,8 @@ control::GravityCalibration SimWorld::calibrate() {
   // Each pose is reached by a pose servo on the start pose (Eq. 6-7 with
   // the start as br_M_cp0 and the pose's rotation as the displacement), so
   // the apex stays where it was and the probe ends where it started.
-  const CalibrationSetup& cal = cfg_.calibration;
-  const double rate_hz = cfg_.controller.palpation.rate_hz;
+  const CalibrationSetup& cal = cfg_.product.calibration;
+  const double rate_hz = cfg_.product.controller.palpation.rate_hz;
   control::TeleoperationParams servo;
   servo.lambda_te_per_s = 4.0 / cal.move_s;
   control::TeleoperationPoses poses;
@@ -284,7 +286,7 @@ control::GravityCalibration SimWorld::calibrate() {
     samples.push_back({R_meas, sum / static_cast<double>(n_avg)});
   }
   (void)robot_->write(static_cast<double>(k) * dt_, Vector6::Zero());
-  return control::calibrate(samples, cfg_.load.gravity_m_per_s2);
+  return control::calibrate(samples, cfg_.world.load.gravity_m_per_s2);
 }
 
 void SimWorld::inject(double t) noexcept {
@@ -317,8 +319,8 @@ void SimWorld::rf_work() {
   const auto t_start = std::chrono::steady_clock::now();
   // The world first: the section under the probe may have moved, re-solve it.
   try {
-    if (sim::section_changed(cfg_.world.fem, rf_solution_->section,
-                             sim::section_for(cfg_.world.phantom, rf_job_.ph_M_cp))) {
+    if (sim::section_changed(cfg_.world.scenario.fem, rf_solution_->section,
+                             sim::section_for(cfg_.world.scenario.phantom, rf_job_.ph_M_cp))) {
       rf_solution_ = solve(rf_job_.ph_M_cp);
     }
   } catch (const std::invalid_argument&) {
@@ -358,10 +360,10 @@ void SimWorld::rf_start(double frame_clock_s) {
 
 TruthScorer::TruthScorer(const SessionConfig& cfg, const io::RfFrame& frame_template,
                          const io::FloatMap& strain_template, const sim::ContactSolution& start)
-    : cfg_(cfg), ring_(static_cast<std::size_t>(cfg.elasto.sequence.history_frames) + 4),
+    : cfg_(cfg), ring_(static_cast<std::size_t>(cfg.product.elasto.sequence.history_frames) + 4),
       ws_(start.mesh.dofs()), truth_(strain_template),
-      margin_(elasto::kernel_half_span_samples(
-          elasto::Grid::make(cfg.elasto.estimator, frame_template.geometry, frame_template.samples))) {}
+      margin_(elasto::kernel_half_span_samples(elasto::Grid::make(
+          cfg.product.elasto.estimator, frame_template.geometry, frame_template.samples))) {}
 
 void TruthScorer::on_frame(const ImagingFrame& f) {
   if (!f.published) {
@@ -373,12 +375,12 @@ void TruthScorer::on_frame(const ImagingFrame& f) {
   // across a re-solve is not defined) of the workspace's mesh size.
   const bool same_section = pre.solution && pre.solution == post.solution &&
                             ws_.u1.size() == static_cast<Eigen::Index>(pre.solution->mesh.dofs());
-  if (!same_section || (f.push_index % static_cast<std::uint64_t>(cfg_.elasto.score_every_frames)) != 0) {
+  if (!same_section || (f.push_index % static_cast<std::uint64_t>(cfg_.score_every_frames)) != 0) {
     return;
   }
   // Truth of the chosen pair on the pre frame's geometry (the estimate's grid).
-  sim::axial_strain_map(*pre.solution, cfg_.world.probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m,
-                        ws_, truth_);
+  sim::axial_strain_map(*pre.solution, cfg_.world.scenario.probe, pre.ph_M_cp, pre.indentation_m,
+                        post.indentation_m, ws_, truth_);
   try {
     const auto c = elasto::compare_to_truth(f.strain, truth_, margin_);
     if (std::isfinite(c.snre)) {

@@ -11,7 +11,7 @@ SimulatedRobot::SimulatedRobot(SimulatedRobotParams p) : p_(std::move(p)) {}
 void SimulatedRobot::configure() {
   p_.dls.validate();
   if (!(std::isfinite(p_.actuator_time_constant_s) && p_.actuator_time_constant_s >= 0.0)) {
-    throw std::invalid_argument("robot.actuator_time_constant_s = " +
+    throw std::invalid_argument("arm.actuator_time_constant_s = " +
                                 std::to_string(p_.actuator_time_constant_s) + ": expected a time >= 0 s");
   }
   kin_ = kinematics::RobotKinematics::load_urdf(p_.urdf, p_.base_link, p_.tip_link);
@@ -28,7 +28,7 @@ void SimulatedRobot::configure() {
     }
   }
   if (!(std::isfinite(p_.command_timeout_s) && p_.command_timeout_s > 0.0)) {
-    throw std::invalid_argument("robot.command_timeout_s = " + std::to_string(p_.command_timeout_s) +
+    throw std::invalid_argument("arm.command_timeout_s = " + std::to_string(p_.command_timeout_s) +
                                 ": expected a time > 0 s");
   }
   if (n > hw::RobotState::max_joints) {
