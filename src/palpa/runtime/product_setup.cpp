@@ -15,9 +15,8 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 
 void read_robot(const YamlSection& top, const std::filesystem::path& base_dir, RobotSetup& r) {
-  const YamlSection s =
-      top.section("robot", {"urdf", "base_link", "tip_link", "q_seed", "sensor_offset_m", "probe_length_m",
-                            "dls_max_damping", "dls_singular_threshold"});
+  const YamlSection s = top.section("robot", {"urdf", "base_link", "tip_link", "q_seed", "sensor_offset_m",
+                                              "probe_length_m", "dls_max_damping", "dls_singular_threshold"});
   std::string urdf;
   s.text("urdf", urdf);
   if (!urdf.empty()) {
@@ -40,7 +39,6 @@ void read_calibration(const YamlSection& top, ProductSetup& c) {
   k.real("settle_s", c.calibration.settle_s, 0.0, 10.0);
   k.real("average_s", c.calibration.average_s, 0.001, 10.0);
 }
-
 
 void read_control(const YamlSection& top, ProductSetup& c) {
   const YamlSection s =
@@ -122,27 +120,27 @@ void read_supervisor(const YamlSection& top, ProductSetup& c) {
 
 void read_haptics(const YamlSection& top, ProductSetup& c) {
   const YamlSection s = top.section("haptics", {"max_force_N",
-                                               "k_reference_N_per_m",
-                                               "k_min_N_per_m",
-                                               "k_max_N_per_m",
-                                               "roi_width_m",
-                                               "roi_height_m",
-                                               "motion_scale",
-                                               "paper_literal_force",
-                                               "plain_mean",
-                                               "min_confidence",
-                                               "min_valid_weight_fraction",
-                                               "axis_sign_x",
-                                               "axis_sign_y",
-                                               "reference_modulus_Pa",
-                                               "contact_width_m",
-                                               "min_strain",
-                                               "stiffness_time_constant_s",
-                                               "max_stiffness_rate_N_per_m_per_s",
-                                               "max_force_step_N",
-                                               "stale_after_s",
-                                               "fade_s",
-                                               "max_damping_N_s_per_m"});
+                                                "k_reference_N_per_m",
+                                                "k_min_N_per_m",
+                                                "k_max_N_per_m",
+                                                "roi_width_m",
+                                                "roi_height_m",
+                                                "motion_scale",
+                                                "paper_literal_force",
+                                                "plain_mean",
+                                                "min_confidence",
+                                                "min_valid_weight_fraction",
+                                                "axis_sign_x",
+                                                "axis_sign_y",
+                                                "reference_modulus_Pa",
+                                                "contact_width_m",
+                                                "min_strain",
+                                                "stiffness_time_constant_s",
+                                                "max_stiffness_rate_N_per_m_per_s",
+                                                "max_force_step_N",
+                                                "stale_after_s",
+                                                "fade_s",
+                                                "max_damping_N_s_per_m"});
   s.real("max_force_N", c.renderer.max_force_N, 0.0, 50.0, true);
   s.real("k_reference_N_per_m", c.stiffness.k_reference_N_per_m, 1.0, 1e5);
   s.real("k_min_N_per_m", c.stiffness.k_min_N_per_m, 0.0, 1e5);
@@ -175,12 +173,11 @@ void read_haptics(const YamlSection& top, ProductSetup& c) {
 }
 
 void read_elasto(const YamlSection& top, ProductSetup& c) {
-  const YamlSection s =
-      top.section("elasto", {"method", "window_length_m", "window_overlap", "strain_kernel_length_m",
-                             "min_correlation", "pairing", "band_min_strain", "band_max_strain",
-                             "history_frames", "min_valid_fraction", "interpolator",
-                             "pool_half_lines", "max_displacement_m", "max_guided_steps", "coarse_pass_lines",
-                             "persistence_weight", "persistence_min_mean_strain"});
+  const YamlSection s = top.section(
+      "elasto", {"method", "window_length_m", "window_overlap", "strain_kernel_length_m", "min_correlation",
+                 "pairing", "band_min_strain", "band_max_strain", "history_frames", "min_valid_fraction",
+                 "interpolator", "pool_half_lines", "max_displacement_m", "max_guided_steps",
+                 "coarse_pass_lines", "persistence_weight", "persistence_min_mean_strain"});
   auto& e = c.elasto.estimator;
   int method = static_cast<int>(e.method);
   s.choice("method", method, {"plain", "robust"});
@@ -208,7 +205,8 @@ void read_elasto(const YamlSection& top, ProductSetup& c) {
 }
 
 void read_recorder_console(const YamlSection& top, ProductSetup& c) {
-  const YamlSection r = top.section("recorder", {"log_period_s", "queue_rows", "idle_sleep_s", "flush_period_s"});
+  const YamlSection r =
+      top.section("recorder", {"log_period_s", "queue_rows", "idle_sleep_s", "flush_period_s"});
   r.real("log_period_s", c.log_period_s, 0.001, 10.0);
   int rows = static_cast<int>(c.recorder.queue_rows);
   r.integer("queue_rows", rows, 2, 1 << 24);
