@@ -93,7 +93,8 @@ int ReplayCli::frames_written_ = 0;
 TEST_F(ReplayCli, EveryRecordedFrameComesBackInOrderAndItsStrainFollowsTheForce) {
   ASSERT_GT(frames_written_, 200); // 40 Hz for 6 s
   const fs::path out = dir_->path() / "replay";
-  const auto r = test::run_palpa("replay " + recording().string() + " --out " + out.string() + " --map-every 50");
+  const auto r =
+      test::run_palpa("replay " + recording().string() + " --out " + out.string() + " --map-every 50");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find(std::to_string(frames_written_) + " frames"), std::string::npos) << r.output;
 
@@ -133,16 +134,17 @@ TEST_F(ReplayCli, EveryRecordedFrameComesBackInOrderAndItsStrainFollowsTheForce)
   }
   EXPECT_EQ(maps, (frames_written_ - 2) / 50 + 1);
   // An ROI outside the recorded frame is refused with the frame's extent.
-  const auto roi = test::run_palpa("replay " + recording().string() + " --map-every 0 --roi-center 9999,1 --out " +
-                                   (dir_->path() / "c").string());
+  const auto roi =
+      test::run_palpa("replay " + recording().string() + " --map-every 0 --roi-center 9999,1 --out " +
+                      (dir_->path() / "c").string());
   EXPECT_NE(roi.exit_code, 0);
   EXPECT_NE(roi.output.find("--roi-center '9999,1'"), std::string::npos) << roi.output;
 }
 
 TEST_F(ReplayCli, OtherEstimatorSettingsOnTheSameFrames) {
   const fs::path a = dir_->path() / "a", b = dir_->path() / "b";
-  ASSERT_EQ(test::run_palpa("replay " + recording().string() + " --map-every 0 --out " + a.string()).exit_code,
-            0);
+  ASSERT_EQ(
+      test::run_palpa("replay " + recording().string() + " --map-every 0 --out " + a.string()).exit_code, 0);
   const auto r = test::run_palpa("replay " + recording().string() +
                                  " --map-every 0 --window-length-m 0.004 --pairing band --out " + b.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;

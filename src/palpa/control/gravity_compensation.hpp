@@ -36,7 +36,8 @@ struct GravityCalibration {
 
 /// One static pose: the sensor orientation in the base and the wrench read.
 struct StaticSample {
-  geometry::Matrix3 b_R_s = geometry::Matrix3::Identity();
+  geometry::Matrix3 b_R_s =
+      geometry::Matrix3::Identity(); ///< or the mean over the averaging window (linear model)
   geometry::Vector6 wrench_s = geometry::Vector6::Zero(); ///< (f, τ) in s, N and N·m
 };
 

@@ -33,11 +33,13 @@ void read_robot(const YamlSection& top, const std::filesystem::path& base_dir, R
 }
 
 void read_calibration(const YamlSection& top, ProductSetup& c) {
-  const YamlSection k = top.section("calibration", {"tilt_rad", "move_s", "settle_s", "average_s"});
+  const YamlSection k =
+      top.section("calibration", {"tilt_rad", "move_s", "settle_s", "average_s", "gravity_m_per_s2"});
   k.real("tilt_rad", c.calibration.tilt_rad, 0.05, 1.0);
   k.real("move_s", c.calibration.move_s, 0.05, 10.0);
   k.real("settle_s", c.calibration.settle_s, 0.0, 10.0);
   k.real("average_s", c.calibration.average_s, 0.001, 10.0);
+  k.real("gravity_m_per_s2", c.calibration.gravity_m_per_s2, 9.7, 9.9);
 }
 
 void read_control(const YamlSection& top, ProductSetup& c) {
@@ -226,6 +228,12 @@ void fail_key(const std::string& source, const std::string& key, double v, const
 }
 
 } // namespace
+
+geometry::Matrix4 RobotSetup::s_M_cp() const {
+  geometry::Matrix3 s_R_cp;
+  s_R_cp << 1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0;
+  return geometry::make_pose(s_R_cp, geometry::Vector3(0.0, 0.0, probe_length_m));
+}
 
 const std::vector<std::string>& product_sections() {
   static const std::vector<std::string> k = {"robot",   "calibration", "control",  "supervisor", "realtime",

@@ -9,7 +9,7 @@
 ///
 ///   robot:       urdf, base_link, tip_link, q_seed, sensor_offset_m,
 ///                probe_length_m, dls_max_damping, dls_singular_threshold
-///   calibration: tilt_rad, move_s, settle_s, average_s
+///   calibration: tilt_rad, move_s, settle_s, average_s, gravity_m_per_s2
 ///   control:     f0_N, delta_f_N, period_s, ramp_s, oscillation_delay_s,
 ///                lambda_f_per_s, contact_stiffness_N_per_m, feed_forward,
 ///                lambda_te_per_s, translation_scale, contact_threshold_N,
@@ -73,6 +73,11 @@ struct RobotSetup {
   double sensor_offset_m = 0.03; ///< flange → force sensor, along z_e
   double probe_length_m = 0.15;  ///< force sensor → probe apex, along z_s
   kinematics::DampedLeastSquaresParams dls{};
+
+  /// The tool mounting, force sensor → probe contact frame: the apex
+  /// `probe_length_m` along z_s, with y_cp = z_s (into the tissue),
+  /// x_cp = x_s, z_cp = −y_s.
+  [[nodiscard]] geometry::Matrix4 s_M_cp() const;
 };
 
 /// Start-up gravity/bias calibration: static poses tilted by ±tilt about the
@@ -83,6 +88,7 @@ struct CalibrationSetup {
   double move_s = 0.4;
   double settle_s = 0.15;
   double average_s = 0.1;
+  double gravity_m_per_s2 = 9.81; ///< local gravity
 };
 
 struct ElastoSetup {

@@ -10,6 +10,7 @@
 #include "palpa/control/teleoperation.hpp"
 #include "palpa/elasto/estimator.hpp"
 #include "palpa/elasto/metrics.hpp"
+#include "palpa/runtime/startup_calibration.hpp"
 #include "palpa/sim/rf.hpp"
 
 namespace palpa::runtime {
@@ -28,34 +29,12 @@ Eigen::Isometry3d to_iso(const Matrix4& M) {
   return T;
 }
 
-/// Flange → force sensor → probe: the sensor `sensor_offset_m` along z_e,
-/// the probe apex `probe_length_m` further along z_s, with y_cp = z_s (into
-/// the tissue), x_cp = x_s, z_cp = −y_s.
-Matrix4 sensor_to_probe(const RobotSetup& r) {
-  Matrix3 s_R_cp;
-  s_R_cp << 1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0;
-  return geometry::make_pose(s_R_cp, Vector3(0.0, 0.0, r.probe_length_m));
-}
-
 /// The phantom frame in the robot base: origin at the top-surface centre,
 /// x_ph = x_br, y_ph = −z_br (depth), z_ph = y_br.
 Matrix4 base_to_phantom(const ArmSetup& r) {
   Matrix3 br_R_ph;
   br_R_ph << 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0;
   return geometry::make_pose(br_R_ph, r.phantom_top_center_br_m);
-}
-
-/// The calibration's static poses: tilted by ±tilt about the probe's x and z
-/// axes and combined, starting and ending untilted.
-std::vector<Vector3> calibration_poses(double a) {
-  return {Vector3::Zero(),
-          Vector3(a, 0, 0),
-          Vector3(-a, 0, 0),
-          Vector3(0, 0, a),
-          Vector3(0, 0, -a),
-          Vector3(a, 0, a) / std::sqrt(2.0),
-          Vector3(-a, 0, a) / std::sqrt(2.0),
-          Vector3::Zero()};
 }
 
 kinematics::JointVector ik_seed(const SessionConfig& cfg, const kinematics::RobotKinematics& kin) {
@@ -164,7 +143,7 @@ void ScriptedOperatorPort::on_tick(ControlLoop& loop, const TickOutput& sensed) 
 
 SimWorld::SimWorld(const SessionConfig& cfg)
     : cfg_(cfg), faults_(cfg.world.faults), dt_(1.0 / cfg.product.controller.palpation.rate_hz),
-      s_M_cp_(sensor_to_probe(cfg.product.robot)),
+      s_M_cp_(cfg.product.robot.s_M_cp()),
       e_M_s_(geometry::make_pose(Matrix3::Identity(), Vector3(0.0, 0.0, cfg.product.robot.sensor_offset_m))),
       br_M_ph_(base_to_phantom(cfg.world.arm)), ph_M_br_(geometry::inverse(br_M_ph_)),
       solver_(cfg.world.scenario.probe, cfg.world.scenario.fem), rf_stage_([this] { rf_work(); }) {
@@ -210,10 +189,9 @@ SimWorld::SimWorld(const SessionConfig& cfg)
   sensor_->configure();
 
   // The timeline starts once the calibration is done.
-  const CalibrationSetup& cal = cfg.product.calibration;
-  const double per_pose_s = cal.move_s + cal.settle_s + cal.average_s;
-  const double t0 = per_pose_s * static_cast<double>(calibration_poses(cal.tilt_rad).size());
-  cal_ticks_ = std::lround(t0 * cfg.product.controller.palpation.rate_hz);
+  cal_ticks_ = StartupCalibration(cfg.product.calibration, cfg.product.controller.palpation.rate_hz,
+                                  br_M_cp_start_, s_M_cp_)
+                   .ticks();
   clock0_ = static_cast<double>(cal_ticks_) * dt_;
 
   op_ = std::make_unique<ScriptedOperator>(cfg.world.timeline, clock0_);
@@ -253,40 +231,18 @@ double SimWorld::advance(double clock_s, bool move_hand) noexcept {
 }
 
 control::GravityCalibration SimWorld::calibrate() {
-  // Each pose is reached by a pose servo on the start pose (Eq. 6-7 with
-  // the start as br_M_cp0 and the pose's rotation as the displacement), so
-  // the apex stays where it was and the probe ends where it started.
-  const CalibrationSetup& cal = cfg_.product.calibration;
-  const double rate_hz = cfg_.product.controller.palpation.rate_hz;
-  control::TeleoperationParams servo;
-  servo.lambda_te_per_s = 4.0 / cal.move_s;
-  control::TeleoperationPoses poses;
-  poses.br_M_cp0 = br_M_cp_start_;
-  std::vector<control::StaticSample> samples;
-  hw::RobotState rs;
-  hw::Wrench wrench;
-  long k = 0;
-  for (const Vector3& tu : calibration_poses(cal.tilt_rad)) {
-    poses.b_M_h = geometry::make_pose(geometry::rotation_from_theta_u(tu), Vector3::Zero());
-    const long n_move = std::lround((cal.move_s + cal.settle_s) * rate_hz);
-    const long n_avg = std::lround(cal.average_s * rate_hz);
-    Vector6 sum = Vector6::Zero();
-    Matrix3 R_meas = Matrix3::Identity();
-    for (long j = 0; j < n_move + n_avg; ++j, ++k) {
-      const double clock = static_cast<double>(k) * dt_;
+  StartupCalibration cal(cfg_.product.calibration, cfg_.product.controller.palpation.rate_hz, br_M_cp_start_,
+                         s_M_cp_);
+  for (long k = 0;; ++k) {
+    const double clock = static_cast<double>(k) * dt_;
+    if (cal.moving()) {
       (void)advance(clock, true);
-      (void)robot_->read(clock, rs);
-      poses.br_M_cp = rs.br_M_cp;
-      (void)robot_->write(clock, control::teleoperation(servo, poses).v_te);
-      if (j >= n_move && sensor_->read(clock, wrench) == hw::Status::ok) {
-        sum += wrench.w;
-        R_meas = geometry::rotation(rs.br_M_cp * geometry::inverse(s_M_cp_));
-      }
     }
-    samples.push_back({R_meas, sum / static_cast<double>(n_avg)});
+    if (cal.step(clock, *robot_, *sensor_)) {
+      break;
+    }
   }
-  (void)robot_->write(static_cast<double>(k) * dt_, Vector6::Zero());
-  return control::calibrate(samples, cfg_.world.load.gravity_m_per_s2);
+  return cal.result();
 }
 
 void SimWorld::inject(double t) noexcept {
