@@ -157,7 +157,7 @@ void add_sim(CLI::App& app, CommandList& commands) {
       cfg.product.supervisor.haptic_timeout_s = c.handler_timeout_s;
       so.realtime = true;
       console = std::make_unique<ConsoleObserver>(std::move(c));
-      so.observer = console.get();
+      so.observers.push_back(console.get());
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);

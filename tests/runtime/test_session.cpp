@@ -244,3 +244,82 @@ TEST(Session, BadOptionsAreRejectedBeforeTheLoop) {
   EXPECT_THROW((void)runtime::run_session(runtime::load_session_config(kScenario), o), std::invalid_argument);
   fs::remove_all(o.out_dir);
 }
+
+namespace {
+
+/// Counts what the session hands an attached observer.
+class CountingObserver final : public runtime::SessionObserver {
+public:
+  explicit CountingObserver(bool record = true, hw::HapticDevice* device = nullptr)
+      : record_(record), device_(device) {}
+  void on_configured(const runtime::SessionView& v) override { clock0 = v.clock0_s; }
+  [[nodiscard]] hw::HapticDevice* haptic_device() noexcept override { return device_; }
+  void before_tick(double /*clock_s*/) noexcept override { ++before; }
+  void after_tick(const runtime::TickView& v) noexcept override {
+    ++after;
+    last_clock = v.clock_s;
+  }
+  [[nodiscard]] bool recording() const noexcept override { return record_; }
+  void on_end(std::vector<std::string>& notes) override {
+    notes.push_back("counting observer: " + std::to_string(after));
+  }
+  double clock0 = -1.0, last_clock = -1.0;
+  long before = 0, after = 0;
+
+private:
+  bool record_;
+  hw::HapticDevice* device_;
+};
+
+/// A haptic device that stays still (only its presence matters here).
+class StillHaptic final : public hw::HapticDevice {
+public:
+  void configure() override {}
+  void activate() override {}
+  void deactivate() override {}
+  hw::Status read(double now_s, hw::HapticState& out) noexcept override {
+    out.t_s = now_s;
+    return hw::Status::ok;
+  }
+  hw::Status write_force(double /*now_s*/, double /*fz_N*/) noexcept override { return hw::Status::ok; }
+};
+
+} // namespace
+
+TEST(SessionObservers, EveryObserverSeesEveryTickAndAnyOfThemCanPauseTheTelemetry) {
+  const fs::path dir = temp_dir("observers");
+  CountingObserver a, b(/*record=*/false);
+  runtime::SessionOptions opt;
+  opt.out_dir = dir;
+  opt.duration_s = 0.3;
+  opt.figures = false;
+  opt.observers = {&a, &b};
+  const auto r = runtime::run_session(runtime::load_session_config(kScenario), opt);
+  EXPECT_EQ(a.after, 300);
+  EXPECT_EQ(b.after, 300);
+  EXPECT_EQ(a.before, 300);
+  EXPECT_GT(a.clock0, 0.0); // after the start-up calibration
+  EXPECT_NEAR(a.last_clock, a.clock0 + 0.299, 1e-9);
+  EXPECT_EQ(r.telemetry_rows, 0); // b does not record
+  EXPECT_NE(slurp(dir / "report.md").find("counting observer: 300"), std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST(SessionObservers, TwoHapticDevicesAreRefusedBeforeTheLoop) {
+  const fs::path dir = temp_dir("two-devices");
+  StillHaptic h1, h2;
+  CountingObserver a(true, &h1), b(true, &h2);
+  runtime::SessionOptions opt;
+  opt.out_dir = dir;
+  opt.duration_s = 0.1;
+  opt.figures = false;
+  opt.observers = {&a, &b};
+  try {
+    (void)runtime::run_session(runtime::load_session_config(kScenario), opt);
+    FAIL() << "two observers providing a haptic device must be refused";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("at most one"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(a.after, 0);
+  fs::remove_all(dir);
+}

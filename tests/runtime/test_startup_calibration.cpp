@@ -41,8 +41,8 @@ public:
   void advance() {
     const Matrix3 R = geometry::rotation(pose_);
     const Vector3 w = v_.tail<3>() / kRate;
-    pose_.topLeftCorner<3, 3>() = R * Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? w.normalized() : Vector3::UnitX())
-                                          .toRotationMatrix();
+    pose_.topLeftCorner<3, 3>() =
+        R * Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? w.normalized() : Vector3::UnitX()).toRotationMatrix();
     pose_.topRightCorner<3, 1>() += R * v_.head<3>() / kRate;
   }
   [[nodiscard]] const Matrix4& pose() const { return pose_; }

@@ -283,7 +283,7 @@ public:
   Timeline(const SessionConfig& cfg, const SessionOptions& opt, SimWorld& world, ImagingPipeline& imaging,
            ControlLoop& loop, TruthScorer& scorer, SnapshotWriter& snaps, RfRecordingObserver* rf_rec)
       : cfg_(cfg), opt_(opt), world_(world), imaging_(imaging), loop_(loop), scorer_(scorer), snaps_(snaps),
-        rf_rec_(rf_rec), obs_(opt.observer), realtime_(opt.realtime), scripted_(cfg.world.timeline),
+        rf_rec_(rf_rec), obs_(opt.observers), realtime_(opt.realtime), scripted_(cfg.world.timeline),
         reactions_(world.faults()), dt_(1.0 / cfg.product.controller.palpation.rate_hz),
         clock0_(world.clock0()),
         // A console session without --duration runs until stopped.
@@ -328,7 +328,10 @@ private:
               int repetition);
   void progress(double t, Mode mode, double f_meas);
   void log_row() noexcept;
-  [[nodiscard]] bool recording() const noexcept { return obs_ == nullptr || obs_->recording(); }
+  /// Rows are kept while every observer wants them (the console's record switch).
+  [[nodiscard]] bool recording() const noexcept {
+    return std::all_of(obs_.begin(), obs_.end(), [](const SessionObserver* o) { return o->recording(); });
+  }
 
   const SessionConfig& cfg_;
   const SessionOptions& opt_;
@@ -338,7 +341,7 @@ private:
   TruthScorer& scorer_;
   SnapshotWriter& snaps_;
   RfRecordingObserver* rf_rec_;
-  SessionObserver* obs_;
+  const std::vector<SessionObserver*>& obs_;
   bool realtime_;
   ScriptedOperatorPort scripted_;
   FaultReactions reactions_;
@@ -376,12 +379,14 @@ void Timeline::run() {
   world_.scanner().skip_until(next_frame_clock_); // no frames during the calibration
   last_frame_id_ =
       world_.scanner().latest(0.0, 0, imaging_.input()) == hw::Status::ok ? imaging_.input().frame_id : 0;
-  if (obs_ != nullptr) {
-    obs_->on_timeline_start(wall0_);
+  OperatorPort* console_op = nullptr;
+  bool move_hand = true;
+  for (SessionObserver* o : obs_) {
+    o->on_timeline_start(wall0_);
+    console_op = console_op != nullptr ? console_op : o->operator_port();
+    move_hand = move_hand && o->haptic_device() == nullptr;
   }
-  OperatorPort* console_op = obs_ != nullptr ? obs_->operator_port() : nullptr;
   OperatorPort& op = console_op != nullptr ? *console_op : scripted_;
-  const bool move_hand = obs_ == nullptr || obs_->haptic_device() == nullptr;
   for (; tick_ < ticks_; ++tick_) {
     const double t = static_cast<double>(tick_) * dt_;
     const double clock = clock0_ + t;
@@ -405,8 +410,8 @@ void Timeline::run() {
     }
     // ---- the product loop ----------------------------------------------------
     const auto tick_start = WallClock::now();
-    if (obs_ != nullptr) {
-      obs_->before_tick(clock);
+    for (SessionObserver* o : obs_) {
+      o->before_tick(clock);
     }
     TickInput in;
     in.t_s = t;
@@ -422,8 +427,8 @@ void Timeline::run() {
     }
     const double tick_us = std::chrono::duration<double, std::micro>(WallClock::now() - tick_start).count();
     record(t, injected, f_true, lo, path_index, repetition);
-    if (obs_ != nullptr) {
-      obs_->after_tick({t, clock, lo, loop_, f_true, world_.rf_frames(), elastogram_, tick_us});
+    for (SessionObserver* o : obs_) {
+      o->after_tick({t, clock, lo, loop_, f_true, world_.rf_frames(), elastogram_, tick_us});
     }
     progress(t, loop_.mode(), lo.f_meas_N);
   }
@@ -732,16 +737,25 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
     rf_rec = std::make_unique<RfRecordingObserver>(opt.record_rf, frame_tpl, world.br_M_ph());
     imaging.add_observer(*rf_rec);
   }
-  SessionObserver* obs = opt.observer;
-  if (obs != nullptr) {
+  hw::HapticDevice* handler = nullptr;
+  int handlers = 0, operators = 0;
+  for (SessionObserver* obs : opt.observers) {
     obs->on_configured({cfg, world.kinematics(), frame_tpl, strain_tpl, world.clock0()});
     if (ImagingObserver* io = obs->imaging_observer()) {
       imaging.add_observer(*io);
     }
+    handlers += obs->haptic_device() != nullptr ? 1 : 0;
+    operators += obs->operator_port() != nullptr ? 1 : 0;
+    handler = handler != nullptr ? handler : obs->haptic_device();
+  }
+  if (handlers > 1 || operators > 1) {
+    throw std::invalid_argument(
+        fmt::format("session: {} observers provide a haptic device and {} an operator: "
+                    "at most one each",
+                    handlers, operators));
   }
   const auto wall0 = WallClock::now();
   const control::GravityCalibration calib = world.calibrate();
-  hw::HapticDevice* handler = obs != nullptr ? obs->haptic_device() : nullptr;
   ControlLoop loop(product_config(cfg, world, calib),
                    LoopDevices{world.robot(), world.force(), handler != nullptr ? *handler : world.haptic()},
                    imaging_geometry(cfg, frame_tpl, strain_tpl));
@@ -769,7 +783,7 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   if (rf_rec) {
     rf_rec->close(d.notes);
   }
-  if (obs != nullptr) {
+  for (SessionObserver* obs : opt.observers) {
     obs->on_end(d.notes);
   }
   SessionResult result;

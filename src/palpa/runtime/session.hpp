@@ -124,7 +124,10 @@ struct SessionOptions {
   bool figures = true;                     ///< run gnuplot for the PNG figures
   const std::atomic<bool>* stop = nullptr; ///< set asynchronously (SIGINT): controlled stop, folder completed
   std::ostream* progress = nullptr;        ///< one line per simulated 10 s, if set
-  SessionObserver* observer = nullptr;     ///< e.g. the web console (not owned)
+  /// Attached from outside, e.g. the web console, the ROS 2 and OpenIGTLink
+  /// publishers (not owned; hooks called in this order). At most one may
+  /// provide the haptic device and at most one the operator.
+  std::vector<SessionObserver*> observers;
   std::filesystem::path record_rf; ///< non-empty: RF frames with pose, force, time to this PLUS .igs.mha
 };
 

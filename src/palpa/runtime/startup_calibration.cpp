@@ -30,15 +30,17 @@ std::vector<Vector3> calibration_tilts(double a) {
 } // namespace
 
 StartupCalibration::StartupCalibration(const CalibrationSetup& setup, double rate_hz,
-                                       const geometry::Matrix4& br_M_cp_start, const geometry::Matrix4& s_M_cp)
+                                       const geometry::Matrix4& br_M_cp_start,
+                                       const geometry::Matrix4& s_M_cp)
     : setup_(setup), s_M_cp_(s_M_cp), tilts_(calibration_tilts(setup.tilt_rad)) {
   if (!(std::isfinite(rate_hz) && rate_hz > 0.0)) {
     throw std::invalid_argument(fmt::format("calibration: control rate {} Hz: expected > 0", rate_hz));
   }
   if (!(setup.move_s > 0.0 && setup.settle_s >= 0.0 && setup.average_s > 0.0)) {
-    throw std::invalid_argument(fmt::format("calibration: move_s {} s, settle_s {} s, average_s {} s: expected "
-                                            "move_s > 0, settle_s >= 0, average_s > 0",
-                                            setup.move_s, setup.settle_s, setup.average_s));
+    throw std::invalid_argument(
+        fmt::format("calibration: move_s {} s, settle_s {} s, average_s {} s: expected "
+                    "move_s > 0, settle_s >= 0, average_s > 0",
+                    setup.move_s, setup.settle_s, setup.average_s));
   }
   servo_.lambda_te_per_s = 4.0 / setup.move_s;
   poses_.br_M_cp0 = br_M_cp_start;
