@@ -10,6 +10,9 @@ add_subdirectory(runtime)
 add_subdirectory(apps)
 add_subdirectory(sim)
 add_subdirectory(console)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/transport/CMakeLists.txt)
+  add_subdirectory(transport)
+endif()
 
 # The web console: Vitest unit tests and the end-to-end test in Debian's
 # chromium against `palpa sim --ui` (web/e2e/console.e2e.mjs). scripts/setup.sh

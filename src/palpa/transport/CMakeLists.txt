@@ -1,0 +1,4 @@
+# Real-device backends (DESIGN.md, "backends"): one folder per transport.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/igtl/CMakeLists.txt)
+  add_subdirectory(igtl)
+endif()

@@ -1,0 +1,289 @@
+#include "palpa/transport/igtl/server.hpp"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <ctime>
+#include <limits>
+#include <span>
+
+#include <poll.h>
+#include <sys/eventfd.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include "palpa/util/require.hpp"
+
+namespace palpa::transport::igtl {
+
+namespace {
+constexpr std::size_t kScratchBytes = 16 * 1024;
+constexpr double kMmPerM = 1000.0;
+constexpr int kMaxClientsLimit = 64;
+
+bool same_grid(const io::FloatMap& a, const io::FloatMap& b) noexcept {
+  return a.lines == b.lines && a.samples == b.samples && a.offset[0] == b.offset[0] &&
+         a.offset[1] == b.offset[1] && a.spacing[0] == b.spacing[0] && a.spacing[1] == b.spacing[1];
+}
+} // namespace
+
+void IgtlServerParams::validate() const {
+  const ParamCheck require("igtl_server");
+  require(!bind_address.empty(), "bind_address", 0.0, "an IPv4 address (127.0.0.1: loopback only)");
+  require(port >= 0 && port <= 65535, "port", port, "a TCP port in 0..65535 (0: any free port)");
+  require(max_clients >= 1 && max_clients <= kMaxClientsLimit, "max_clients", max_clients, "1..64");
+  require(pixel_size_m >= 0.05e-3 && pixel_size_m <= 5e-3, "pixel_size_m", pixel_size_m, "0.05e-3 .. 5e-3 m");
+  for (const auto* d : {&bmode_device, &strain_device, &transform_device}) {
+    require(!d->empty() && d->size() <= kNameSize, "device names", static_cast<double>(d->size()),
+            "1..20 characters (OpenIGTLink device name)");
+  }
+}
+
+IgtlServer::IgtlServer(IgtlServerParams p, const io::RfFrame& rf_template,
+                       const io::FloatMap& strain_template)
+    : p_((p.validate(), std::move(p))), strain_tpl_(strain_template),
+      bmode_(p_.bmode, rf_template.geometry, rf_template.lines, rf_template.samples),
+      conv_b_(elasto::ScanConvertParams{p_.pixel_size_m}, rf_template.geometry, rf_template.lines,
+              rf_template.samples, bmode_.image),
+      conv_s_(elasto::ScanConvertParams{p_.pixel_size_m}, rf_template.geometry, rf_template.lines,
+              rf_template.samples, strain_template) {
+  if (conv_b_.width() > std::numeric_limits<std::uint16_t>::max() ||
+      conv_b_.height() > std::numeric_limits<std::uint16_t>::max()) {
+    throw std::invalid_argument("igtl_server.pixel_size_m: the Cartesian image exceeds 65535 pixels a side");
+  }
+  const auto n = static_cast<std::size_t>(conv_b_.width()) * static_cast<std::size_t>(conv_b_.height());
+  cart_.assign(n, 0.0f);
+  bmode_px_.assign(n, 0);
+  strain_px_.assign(n, 0.0f);
+  ImageLayout b, s;
+  b.size[0] = s.size[0] = static_cast<std::uint16_t>(conv_b_.width());
+  b.size[1] = s.size[1] = static_cast<std::uint16_t>(conv_b_.height());
+  s.scalar = static_cast<std::uint8_t>(ScalarType::float32);
+  frame_.assign(image_message_size(b) + image_message_size(s) + kTransformMessageSize, 0);
+  Slot init;
+  init.rf = rf_template;
+  init.strain = strain_template;
+  buffer_ = std::make_unique<util::TripleBuffer<Slot>>(init);
+  scratch_.assign(kScratchBytes, 0);
+  clients_.reserve(static_cast<std::size_t>(p_.max_clients));
+
+  listen_ = listen_tcp(p_.bind_address, p_.port, p_.max_clients);
+  port_ = local_port(listen_.get());
+  wake_ = Fd(::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC));
+  if (!wake_.valid()) {
+    throw std::runtime_error("OpenIGTLink server: eventfd() failed");
+  }
+  thread_ = std::thread([this] { run(); });
+  native_ = thread_.native_handle();
+}
+
+IgtlServer::~IgtlServer() {
+  stop_.store(true);
+  if (thread_.joinable()) {
+    thread_.join();
+  }
+}
+
+bool IgtlServer::publish(const io::RfFrame& rf, const io::FloatMap* strain,
+                         const Eigen::Matrix4d& br_M_cp) noexcept {
+  Slot& s = buffer_->write_buffer();
+  if (rf.lines != s.rf.lines || rf.samples != s.rf.samples || rf.data.size() != s.rf.data.size() ||
+      (strain != nullptr &&
+       (!same_grid(*strain, strain_tpl_) || strain->data.size() != s.strain.data.size()))) {
+    return false;
+  }
+  std::copy(rf.data.begin(), rf.data.end(), s.rf.data.begin());
+  s.rf.timestamp_s = rf.timestamp_s;
+  s.rf.frame_id = rf.frame_id;
+  s.has_strain = strain != nullptr;
+  if (strain != nullptr) {
+    std::copy(strain->data.begin(), strain->data.end(), s.strain.data.begin());
+  }
+  s.br_M_cp = br_M_cp;
+  s.seq = ++published_;
+  buffer_->publish();
+  n_published_.store(published_, std::memory_order_relaxed);
+  const std::uint64_t one = 1;
+  (void)!::write(wake_.get(), &one, sizeof one);
+  return true;
+}
+
+IgtlServerStats IgtlServer::stats() const {
+  IgtlServerStats s;
+  s.published = n_published_.load();
+  s.encoded = encoded_.load();
+  s.sent = sent_.load();
+  s.dropped = dropped_.load();
+  s.accepted = accepted_.load();
+  s.disconnected = disconnected_.load();
+  s.refused = refused_.load();
+  s.clients = n_clients_.load();
+  return s;
+}
+
+double IgtlServer::sender_cpu_s() const {
+  clockid_t id{};
+  timespec ts{};
+  if (pthread_getcpuclockid(native_, &id) != 0 || clock_gettime(id, &ts) != 0) {
+    return 0.0;
+  }
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+void IgtlServer::encode(const Slot& s) {
+  const std::uint64_t ts = to_timestamp(s.rf.timestamp_s);
+  const io::ProbeGeometry& g = s.rf.geometry;
+  const double px = conv_b_.pixel_size_m();
+  const int w = conv_b_.width(), h = conv_b_.height();
+  const double radius = g.convex ? g.transducer_radius_m : 0.0;
+  // Centre pixel in cp (m), then in br (mm): OpenIGTLink's origin.
+  const Eigen::Vector3d c_cp(conv_b_.x_min_m() + 0.5 * (w - 1) * px,
+                             conv_b_.z_min_m() + 0.5 * (h - 1) * px - radius, 0.0);
+  const Eigen::Matrix3d R = s.br_M_cp.topLeftCorner<3, 3>();
+  const Eigen::Vector3d c_br = (R * c_cp + s.br_M_cp.topRightCorner<3, 1>()) * kMmPerM;
+  ImageLayout layout;
+  layout.size[0] = static_cast<std::uint16_t>(w);
+  layout.size[1] = static_cast<std::uint16_t>(h);
+  for (int a = 0; a < 3; ++a) {
+    for (int r = 0; r < 3; ++r) {
+      layout.matrix[3 * a + r] = static_cast<float>(R(r, a) * px * kMmPerM);
+    }
+    layout.matrix[9 + a] = static_cast<float>(c_br(a));
+  }
+  const std::size_t n = cart_.size();
+  std::size_t at = 0;
+
+  // Bmode: envelope, log compression, scan conversion, 0..1 -> 0..255.
+  (void)elasto::compute_bmode(p_.bmode, bmode_, s.rf);
+  (void)conv_b_.apply(bmode_.image, 0.0f, cart_.data(), n);
+  for (std::size_t k = 0; k < n; ++k) {
+    bmode_px_[k] = static_cast<std::uint8_t>(std::lround(255.0f * std::clamp(cart_[k], 0.0f, 1.0f)));
+  }
+  layout.scalar = static_cast<std::uint8_t>(ScalarType::uint8);
+  std::size_t len = image_message_size(layout);
+  (void)write_image_message(p_.bmode_device, ts, layout, bmode_px_, std::span(frame_).subspan(at, len));
+  at += len;
+
+  if (s.has_strain) {
+    (void)conv_s_.apply(s.strain, std::numeric_limits<float>::quiet_NaN(), strain_px_.data(), n);
+    layout.scalar = static_cast<std::uint8_t>(ScalarType::float32);
+    len = image_message_size(layout);
+    const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(strain_px_.data()),
+                                              n * sizeof(float));
+    (void)write_image_message(p_.strain_device, ts, layout, bytes, std::span(frame_).subspan(at, len));
+    at += len;
+  }
+
+  double m[16];
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) {
+      m[4 * r + c] = s.br_M_cp(r, c) * (c == 3 && r < 3 ? kMmPerM : 1.0);
+    }
+  }
+  write_transform_message(p_.transform_device, ts, m,
+                          std::span(frame_).subspan(at).first<kTransformMessageSize>());
+  at += kTransformMessageSize;
+  frame_size_ = at;
+  frame_seq_ = s.seq;
+  encoded_.fetch_add(1);
+}
+
+void IgtlServer::accept_clients() {
+  while (true) {
+    Fd fd(::accept4(listen_.get(), nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC));
+    if (!fd.valid()) {
+      return; // EAGAIN: no more pending (or a transient error)
+    }
+    if (clients_.size() >= static_cast<std::size_t>(p_.max_clients)) {
+      refused_.fetch_add(1);
+      continue; // closed by Fd
+    }
+    set_nonblocking_nodelay(fd.get());
+    Client c;
+    c.fd = std::move(fd);
+    c.out.assign(frame_.size(), 0);
+    clients_.push_back(std::move(c));
+    accepted_.fetch_add(1);
+  }
+}
+
+void IgtlServer::service(Client& c, short revents) {
+  if ((revents & (POLLIN | POLLHUP | POLLERR)) != 0) {
+    while (true) {
+      const ssize_t r = ::recv(c.fd.get(), scratch_.data(), scratch_.size(), 0);
+      if (r > 0) {
+        continue; // whatever the client sends is ignored
+      }
+      if (r == 0 || (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)) {
+        c.dead = true;
+        return;
+      }
+      break;
+    }
+  }
+  if (c.sent == c.size && frame_seq_ > c.last_seq) {
+    if (c.started) {
+      dropped_.fetch_add(frame_seq_ - c.last_seq - 1);
+    }
+    std::copy_n(frame_.begin(), frame_size_, c.out.begin());
+    c.size = frame_size_;
+    c.sent = 0;
+    c.last_seq = frame_seq_;
+    c.started = true;
+  }
+  while (c.sent < c.size) {
+    const ssize_t r = ::send(c.fd.get(), c.out.data() + c.sent, c.size - c.sent, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (r > 0) {
+      c.sent += static_cast<std::size_t>(r);
+      if (c.sent == c.size) {
+        sent_.fetch_add(1);
+      }
+      continue;
+    }
+    if (r < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) {
+      return;
+    }
+    c.dead = true;
+    return;
+  }
+}
+
+void IgtlServer::run() {
+  std::vector<pollfd> fds;
+  fds.reserve(static_cast<std::size_t>(p_.max_clients) + 2);
+  while (!stop_.load()) {
+    fds.clear();
+    fds.push_back({wake_.get(), POLLIN, 0});
+    fds.push_back({listen_.get(), POLLIN, 0});
+    for (const auto& c : clients_) {
+      const bool pending = c.sent < c.size;
+      fds.push_back({c.fd.get(), static_cast<short>(POLLIN | (pending ? POLLOUT : 0)), 0});
+    }
+    if (::poll(fds.data(), fds.size(), kPollSliceMs) < 0 && errno != EINTR) {
+      break;
+    }
+    if ((fds[0].revents & POLLIN) != 0) {
+      std::uint64_t v = 0;
+      (void)!::read(wake_.get(), &v, sizeof v);
+    }
+    if (buffer_->has_new()) {
+      encode(buffer_->read());
+    }
+    for (std::size_t k = 0; k < clients_.size(); ++k) {
+      service(clients_[k], fds[k + 2].revents);
+    }
+    if ((fds[1].revents & POLLIN) != 0) {
+      accept_clients();
+      for (std::size_t k = fds.size() - 2; k < clients_.size(); ++k) {
+        service(clients_[k], 0); // a new client gets the newest frame at once
+      }
+    }
+    const auto gone =
+        std::remove_if(clients_.begin(), clients_.end(), [](const Client& c) { return c.dead; });
+    disconnected_.fetch_add(static_cast<std::uint64_t>(clients_.end() - gone));
+    clients_.erase(gone, clients_.end());
+    n_clients_.store(static_cast<int>(clients_.size()));
+  }
+}
+
+} // namespace palpa::transport::igtl
