@@ -14,7 +14,7 @@
 add_library(palpa_fuzz_support INTERFACE)
 target_include_directories(palpa_fuzz_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 
-# palpa_add_fuzzer(<name> SOURCES ... DEPS ... [COVERAGE <layer>/<file>.cpp ...])
+# palpa_add_fuzzer(<name> SOURCES ... DEPS ... [COVERAGE <layer>[/<sub>]/<file>.cpp ...])
 function(palpa_add_fuzzer name)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;COVERAGE" ${ARGN})
   if(PALPA_BUILD_TESTS)
@@ -33,7 +33,9 @@ function(palpa_add_fuzzer name)
     palpa_warnings(${name})
     set_property(GLOBAL APPEND PROPERTY PALPA_FUZZERS ${name})
     foreach(src IN LISTS ARG_COVERAGE)
-      string(REGEX REPLACE "/.*" "" layer "${src}")
+      # the library of the source's folder: io/x.cpp -> palpa_io, transport/igtl/x.cpp -> palpa_transport_igtl
+      get_filename_component(dir "${src}" DIRECTORY)
+      string(REPLACE "/" "_" layer "${dir}")
       set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/palpa/${src} TARGET_DIRECTORY palpa_${layer}
         APPEND PROPERTY COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
     endforeach()
@@ -46,6 +48,10 @@ palpa_add_fuzzer(fuzz_scenario SOURCES fuzz_scenario.cpp DEPS palpa::runtime
 palpa_add_fuzzer(fuzz_fault_spec SOURCES fuzz_fault_spec.cpp DEPS palpa::runtime COVERAGE runtime/faults.cpp)
 palpa_add_fuzzer(fuzz_console_message SOURCES fuzz_console_message.cpp DEPS palpa::console
   COVERAGE console/protocol.cpp)
+if(TARGET palpa_transport_igtl)
+  palpa_add_fuzzer(fuzz_igtl_message SOURCES fuzz_igtl_message.cpp DEPS palpa::transport_igtl
+    COVERAGE transport/igtl/wire.cpp)
+endif()
 
 if(PALPA_FUZZ)
   # The list scripts/sanitize.sh reads (one name per line).
