@@ -18,3 +18,11 @@ add_executable(recorder_soak recorder_soak.cpp)
 target_link_libraries(recorder_soak PRIVATE palpa::runtime fmt::fmt)
 palpa_warnings(recorder_soak)
 target_compile_definitions(bench_sim PRIVATE PALPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# OpenIGTLink RF stream (PLUS-like libOpenIGTLink sender -> IgtlScanner) and
+# IgtlServer::publish(); the peer helpers are the interop tests' own.
+if(TARGET palpa_transport_igtl)
+  include(PalpaOpenIGTLink)
+  palpa_add_bench(bench_igtl SOURCES bench_igtl.cpp ${PROJECT_SOURCE_DIR}/tests/transport/igtl/igtl_peer.cpp
+    DEPS palpa::transport_igtl palpa_openigtlink)
+  target_include_directories(bench_igtl PRIVATE ${PROJECT_SOURCE_DIR}/tests/transport/igtl)
+endif()

@@ -55,6 +55,11 @@ TEST(IgtlWire, Crc64IsEcma182CheckValueAndTheLibrarys) {
   const auto lib = ::crc64(raw.data(), raw.size(), 0ULL);
   EXPECT_EQ(crc64(raw), lib);
   EXPECT_EQ(crc64(std::span(raw).subspan(1000), crc64(std::span(raw).first(1000))), lib);
+  // Every length around the 8-byte slices, and splits off the 8-byte grid.
+  for (std::size_t n = 0; n < 40; ++n) {
+    EXPECT_EQ(crc64(std::span(raw).first(n)), ::crc64(raw.data(), n, 0ULL)) << n;
+  }
+  EXPECT_EQ(crc64(std::span(raw).subspan(13), crc64(std::span(raw).first(13))), lib);
 }
 
 TEST(IgtlWire, TimestampIsSecondsAndFractionOfTwoToThe32) {
