@@ -16,6 +16,10 @@ build="${PALPA_TSAN_DIR:-build-tsan}"
 werror=OFF
 [[ "${CI:-}" == "true" ]] && werror=ON
 targets=(palpa_threads_tests)
+# The OpenIGTLink scanner and server (receiver and sender threads against
+# libOpenIGTLink peers on loopback), when that backend is in the tree.
+igtl_tests=(test_igtl_scanner test_igtl_server)
+[[ -d src/palpa/transport/igtl ]] && targets+=("${igtl_tests[@]}")
 
 t_start=$SECONDS
 cmake -S . -B "$build" -G Ninja -DCMAKE_CXX_COMPILER=g++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
@@ -28,5 +32,11 @@ t_build=$((SECONDS - t_start))
 t_start=$SECONDS
 TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1${TSAN_OPTIONS:+:$TSAN_OPTIONS}" \
   "$build/tests/runtime/palpa_threads_tests" --gtest_brief=1
+if [[ -d src/palpa/transport/igtl ]]; then
+  for t in "${igtl_tests[@]}"; do
+    TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1${TSAN_OPTIONS:+:$TSAN_OPTIONS}" \
+      "$build/tests/transport/igtl/$t" --gtest_brief=1
+  done
+fi
 t_tests=$((SECONDS - t_start))
 echo "tsan: build ${t_build} s, tests ${t_tests} s"

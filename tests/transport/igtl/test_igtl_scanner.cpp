@@ -13,6 +13,7 @@
 
 #include "alloc_counter.hpp"
 #include "igtl_peer.hpp"
+#include "palpa/io/yaml_section.hpp"
 #include "palpa/transport/igtl/scanner.hpp"
 
 namespace {
@@ -258,6 +259,34 @@ TEST(IgtlScannerParamsTest, RejectsOutOfRangeValuesNamingTheField) {
   p = {};
   p.device_name = std::string(21, 'x');
   EXPECT_THROW(p.validate(), std::invalid_argument);
+}
+
+TEST(IgtlScannerParamsTest, LoadsFromYamlAndNamesABadKeyOrValue) {
+  const std::string text = "scanner:\n  host: 10.0.0.2\n  port: 18945\n  device_name: RF\n  lines: 64\n"
+                           "  samples: 2048\n  convex: false\n  transducer_radius_m: 0\n"
+                           "  scan_line_pitch: 0.0003\n";
+  IgtlScannerParams p;
+  load(io::YamlSection(io::load_yaml(text, "devices.yaml"), "devices.yaml", "", {"scanner"}), "scanner", p);
+  EXPECT_EQ(p.host, "10.0.0.2");
+  EXPECT_EQ(p.port, 18945);
+  EXPECT_EQ(p.device_name, "RF");
+  EXPECT_EQ(p.lines, 64);
+  EXPECT_EQ(p.samples, 2048);
+  EXPECT_FALSE(p.geometry.convex);
+  EXPECT_DOUBLE_EQ(p.geometry.scan_line_pitch, 0.0003);
+  EXPECT_DOUBLE_EQ(p.geometry.sampling_frequency_hz, 40e6); // absent: the default
+  for (const std::string& bad : {std::string("scanner:\n  prot: 1\n"), std::string("scanner:\n  port: 0\n"),
+                                 std::string("scanner:\n  samples: 70000\n")}) {
+    IgtlScannerParams q;
+    try {
+      load(io::YamlSection(io::load_yaml(bad, "devices.yaml"), "devices.yaml", "", {"scanner"}), "scanner",
+           q);
+      ADD_FAILURE() << "accepted: " << bad;
+    } catch (const io::ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find("devices.yaml"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("scanner."), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(IgtlScannerDisconnected, IsAFaultWhileNoServerListens) {

@@ -15,7 +15,7 @@
 namespace palpa::transport::igtl {
 
 namespace {
-constexpr std::size_t kScratchBytes = 64 * 1024;
+constexpr std::size_t kScratchBytes = std::size_t{64} * 1024;
 constexpr int kMaxImageSide = 65535; // IMAGE sizes are uint16
 } // namespace
 
@@ -67,7 +67,11 @@ void IgtlScannerParams::validate() const {
           max_other_message_mb, "0 < MB <= 4096");
 }
 
-void load(const io::YamlSection& s, IgtlScannerParams& p) {
+void load(const io::YamlSection& parent, const char* name, IgtlScannerParams& p) {
+  const io::YamlSection s = parent.section(
+      name, {"host", "port", "device_name", "lines", "samples", "convex", "transducer_radius_m",
+             "scan_line_pitch", "transmit_frequency_hz", "sampling_frequency_hz", "axial_resolution_m",
+             "connect_timeout_s", "reconnect_interval_s", "receive_timeout_s", "max_other_message_mb"});
   s.text("host", p.host);
   s.integer("port", p.port, 1, 65535);
   s.text("device_name", p.device_name);

@@ -68,12 +68,14 @@ struct IgtlScannerParams {
   void validate() const;
 };
 
-/// Reads the keys host, port, device_name, lines, samples, convex,
+/// Reads the mapping `name` of `parent` (e.g. a devices file's `scanner`):
+/// keys host, port, device_name, lines, samples, convex,
 /// transducer_radius_m, scan_line_pitch, transmit_frequency_hz,
 /// sampling_frequency_hz, axial_resolution_m, connect_timeout_s,
-/// reconnect_interval_s, receive_timeout_s, max_other_message_mb
-/// (range-checked; absent keys keep `p`'s values).
-void load(const io::YamlSection& s, IgtlScannerParams& p);
+/// reconnect_interval_s, receive_timeout_s, max_other_message_mb; each
+/// range-checked, an unknown key or a bad value is an io::ConfigError naming
+/// the file and the key; absent keys keep `p`'s values.
+void load(const io::YamlSection& parent, const char* name, IgtlScannerParams& p);
 
 /// Causes of a scanner fault: the connection, then each WireError.
 inline constexpr int kConnectFailed = 0;

@@ -17,7 +17,7 @@
 namespace palpa::transport::igtl {
 
 namespace {
-constexpr std::size_t kScratchBytes = 16 * 1024;
+constexpr std::size_t kScratchBytes = std::size_t{16} * 1024;
 constexpr double kMmPerM = 1000.0;
 constexpr int kMaxClientsLimit = 64;
 

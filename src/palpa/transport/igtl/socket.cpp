@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <stdexcept>
 
@@ -43,7 +44,7 @@ void set_nonblocking_nodelay(int fd) noexcept {
 namespace {
 
 int to_ms(double s) noexcept {
-  return s <= 0.0 ? 0 : static_cast<int>(s * 1000.0 + 0.5);
+  return s <= 0.0 ? 0 : static_cast<int>(std::lround(s * 1000.0));
 }
 
 bool resolve(const std::string& host, int port, sockaddr_in& out, std::string& error) {

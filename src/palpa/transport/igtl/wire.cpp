@@ -376,12 +376,12 @@ bool write_image_message(std::string_view device, std::uint64_t timestamp, const
   b[3] = layout.scalar;
   b[4] = kEndianLittle;
   b[5] = layout.coordinates;
-  for (int k = 0; k < 3; ++k) {
+  for (std::size_t k = 0; k < 3; ++k) {
     put16(b + 6 + 2 * k, layout.size[k]);
     put16(b + 60 + 2 * k, 0);
     put16(b + 66 + 2 * k, layout.size[k]);
   }
-  for (int k = 0; k < 12; ++k) {
+  for (std::size_t k = 0; k < 12; ++k) {
     put_float(b + 12 + 4 * k, layout.matrix[k]);
   }
   std::memcpy(b + kImageHeaderSize, pixels.data(), n);
@@ -398,9 +398,9 @@ bool write_image_message(std::string_view device, std::uint64_t timestamp, const
 void write_transform_message(std::string_view device, std::uint64_t timestamp, const double (&m)[16],
                              std::span<std::uint8_t, kTransformMessageSize> out) noexcept {
   std::uint8_t* b = out.data() + kHeaderSize;
-  int at = 0;
-  for (int col = 0; col < 4; ++col) {
-    for (int row = 0; row < 3; ++row) {
+  std::size_t at = 0;
+  for (std::size_t col = 0; col < 4; ++col) {
+    for (std::size_t row = 0; row < 3; ++row) {
       put_float(b + 4 * at++, static_cast<float>(m[4 * row + col]));
     }
   }
