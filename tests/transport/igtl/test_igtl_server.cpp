@@ -194,7 +194,9 @@ TEST(IgtlServer, SlicerLikeClientGetsBmodeStrainAndTransformAsSent) {
   const Eigen::Vector3d corner = centre - 0.5 * (w - 1) * sp[0] * ni - 0.5 * (h - 1) * sp[1] * nj;
   const Eigen::Isometry3d cp_M_br(br_M_cp.inverse());
   const auto g = geometry();
-  const auto* got_s = static_cast<const float*>(st.image->GetScalarPointer());
+  // The pixels start 130 bytes into the library's buffer: copied out (not 4-byte aligned).
+  std::vector<float> got_s(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  std::memcpy(got_s.data(), st.image->GetScalarPointer(), got_s.size() * sizeof(float));
   int checked = 0, wrong = 0, nan_inside = 0;
   double worst = 0.0;
   for (int iz = 0; iz < h; ++iz) {
