@@ -18,6 +18,7 @@
 #include "igtl_peer.hpp"
 #include "palpa/elasto/bmode.hpp"
 #include "palpa/elasto/scan_convert.hpp"
+#include "palpa/io/yaml_section.hpp"
 #include "palpa/transport/igtl/server.hpp"
 
 namespace {
@@ -312,6 +313,28 @@ TEST(IgtlServer, PublishIsAllocationFreeAndRejectsAnotherShape) {
   io::FloatMap shifted = strain;
   shifted.offset[1] = 13.0;
   EXPECT_FALSE(server.publish(rf, &shifted, M));
+}
+
+TEST(IgtlServer, ParamsFromYamlNameABadKeyOrValue) {
+  const std::string text = "igtl:\n  port: 18950\n  pixel_size_m: 0.0003\n  strain_device: Elasto\n";
+  IgtlServerParams p;
+  load(io::YamlSection(io::load_yaml(text, "run.yaml"), "run.yaml", "", {"igtl"}), "igtl", p);
+  EXPECT_EQ(p.port, 18950);
+  EXPECT_DOUBLE_EQ(p.pixel_size_m, 0.3e-3);
+  EXPECT_EQ(p.strain_device, "Elasto");
+  EXPECT_EQ(p.bind_address, "127.0.0.1"); // absent: loopback
+  for (const std::string& bad :
+       {std::string("igtl:\n  prot: 1\n"), std::string("igtl:\n  pixel_size_m: 0.1\n"),
+        std::string("igtl:\n  bmode_device: ''\n")}) {
+    IgtlServerParams q;
+    try {
+      load(io::YamlSection(io::load_yaml(bad, "run.yaml"), "run.yaml", "", {"igtl"}), "igtl", q);
+      ADD_FAILURE() << "accepted: " << bad;
+    } catch (const io::ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find("run.yaml"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("igtl."), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(IgtlServer, BindFailureNamesTheAddress) {

@@ -6,12 +6,14 @@
 #include <ctime>
 #include <limits>
 #include <span>
+#include <utility>
 
 #include <poll.h>
 #include <sys/eventfd.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include "palpa/io/yaml_section.hpp"
 #include "palpa/util/require.hpp"
 
 namespace palpa::transport::igtl {
@@ -37,6 +39,26 @@ void IgtlServerParams::validate() const {
     require(!d->empty() && d->size() <= kNameSize, "device names", static_cast<double>(d->size()),
             "1..20 characters (OpenIGTLink device name)");
   }
+}
+
+void load(const io::YamlSection& parent, const char* name, IgtlServerParams& p) {
+  const io::YamlSection s =
+      parent.section(name, {"bind_address", "port", "max_clients", "pixel_size_m", "dynamic_range_db",
+                            "bmode_device", "strain_device", "transform_device"});
+  s.text("bind_address", p.bind_address);
+  s.integer("port", p.port, 0, 65535);
+  s.integer("max_clients", p.max_clients, 1, kMaxClientsLimit);
+  s.real("pixel_size_m", p.pixel_size_m, 0.05e-3, 5e-3);
+  s.real("dynamic_range_db", p.bmode.dynamic_range_db, 0.0, 200.0, true);
+  for (const auto& [key, field] :
+       {std::pair{"bmode_device", &p.bmode_device}, std::pair{"strain_device", &p.strain_device},
+        std::pair{"transform_device", &p.transform_device}}) {
+    s.text(key, *field);
+    if (field->empty() || field->size() > kNameSize) {
+      io::config_fail(s.source(), s.key(key), *field, "1..20 characters (OpenIGTLink device name)");
+    }
+  }
+  p.validate();
 }
 
 IgtlServer::IgtlServer(IgtlServerParams p, const io::RfFrame& rf_template,

@@ -56,6 +56,10 @@
 #include "palpa/transport/igtl/wire.hpp"
 #include "palpa/util/triple_buffer.hpp"
 
+namespace palpa::io {
+class YamlSection;
+}
+
 namespace palpa::transport::igtl {
 
 struct IgtlServerParams {
@@ -70,6 +74,12 @@ struct IgtlServerParams {
   /// Throws std::invalid_argument naming the field and the allowed range.
   void validate() const;
 };
+
+/// Reads the mapping `name` of `parent`: keys bind_address, port,
+/// max_clients, pixel_size_m, dynamic_range_db, bmode_device, strain_device,
+/// transform_device; range-checked, an unknown key or a bad value is an
+/// io::ConfigError naming the file and the key; absent keys keep `p`'s values.
+void load(const io::YamlSection& parent, const char* name, IgtlServerParams& p);
 
 struct IgtlServerStats {
   std::uint64_t published = 0;    ///< publish() calls accepted
