@@ -16,6 +16,7 @@
 
 #include "commands.hpp"
 #include "console_observer.hpp"
+#include "igtl_observer.hpp"
 #include "palpa/runtime/session.hpp"
 
 namespace palpa::apps {
@@ -82,6 +83,9 @@ void add_sim(CLI::App& app, CommandList& commands) {
     std::string web_root;
     std::string record_rf;
     std::optional<double> handler_timeout_s; ///< default: console.handler_timeout_s
+    bool igtl = false;
+    std::string igtl_bind = "127.0.0.1";
+    int igtl_port = 18944;
   };
   auto opt = std::make_shared<Options>();
   sub->add_option("--scenario", opt->scenario, "Scenario file (YAML); default scenarios/paper.yaml");
@@ -113,6 +117,14 @@ void add_sim(CLI::App& app, CommandList& commands) {
                   "supervisor.haptic_timeout_s)")
       ->check(CLI::Range(runtime::ConsoleSetup::kMinHandlerTimeout_s,
                          runtime::ConsoleSetup::kMaxHandlerTimeout_s));
+  sub->add_flag(
+      "--igtl", opt->igtl,
+      "Serve the images and the probe pose over OpenIGTLink for 3D Slicer's OpenIGTLinkIF: IMAGE Bmode "
+      "(uint8) and Strain (float32) placed by the probe pose, TRANSFORM ProbeToReference");
+  sub->add_option("--igtl-port", opt->igtl_port,
+                  "OpenIGTLink port (default 18944, Slicer's; 0 = any free port)")
+      ->check(CLI::Range(0, 65535));
+  sub->add_option("--igtl-bind", opt->igtl_bind, "OpenIGTLink address (default 127.0.0.1, loopback only)");
   commands.add(sub, [opt] {
     const std::filesystem::path scenario =
         opt->scenario.empty() ? default_scenario() : std::filesystem::path(opt->scenario);
@@ -158,6 +170,14 @@ void add_sim(CLI::App& app, CommandList& commands) {
       so.realtime = true;
       console = std::make_unique<ConsoleObserver>(std::move(c));
       so.observers.push_back(console.get());
+    }
+    std::unique_ptr<IgtlObserver> igtl;
+    if (opt->igtl) {
+      transport::igtl::IgtlServerParams ip;
+      ip.bind_address = opt->igtl_bind;
+      ip.port = opt->igtl_port;
+      igtl = std::make_unique<IgtlObserver>(ip, &std::cout);
+      so.observers.push_back(igtl.get());
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
