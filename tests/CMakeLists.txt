@@ -10,6 +10,9 @@ add_subdirectory(runtime)
 add_subdirectory(apps)
 add_subdirectory(sim)
 add_subdirectory(console)
+if(TARGET palpa_transport_ros2)
+  add_subdirectory(transport/ros2)
+endif()
 
 # The web console: Vitest unit tests and the end-to-end test in Debian's
 # chromium against `palpa sim --ui` (web/e2e/console.e2e.mjs). scripts/setup.sh

@@ -1,4 +1,4 @@
-// runtime::TelemetryRecorder and runtime::SpscRing (single-threaded checks and
+// runtime::TelemetryRecorder and util::SpscRing (single-threaded checks and
 // a stalled consumer; the free-running threaded test is in
 // test_recorder_threads.cpp, run under ThreadSanitizer).
 #include <atomic>
@@ -24,8 +24,8 @@
 using palpa::runtime::Mode;
 using palpa::runtime::RecorderParams;
 using palpa::runtime::SessionTelemetry;
-using palpa::runtime::SpscRing;
 using palpa::runtime::TelemetryRecorder;
+using palpa::util::SpscRing;
 
 namespace {
 

@@ -10,12 +10,12 @@
 #include <gtest/gtest.h>
 
 #include "palpa/runtime/recorder.hpp"
-#include "palpa/runtime/spsc_ring.hpp"
+#include "palpa/util/spsc_ring.hpp"
 
 using palpa::runtime::RecorderParams;
 using palpa::runtime::SessionTelemetry;
-using palpa::runtime::SpscRing;
 using palpa::runtime::TelemetryRecorder;
+using palpa::util::SpscRing;
 
 TEST(SpscRingThreads, EveryValueArrivesOnceInOrder) {
   SpscRing<std::uint64_t> ring(64);

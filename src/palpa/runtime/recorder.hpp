@@ -1,7 +1,7 @@
 #pragma once
 /// @file
 /// Streaming telemetry recorder: the control thread pushes SessionTelemetry
-/// rows into a bounded SPSC ring (runtime::SpscRing); a writer thread of the
+/// rows into a bounded SPSC ring (util::SpscRing); a writer thread of the
 /// recorder pops them, formats them with write_session_row() (the one CSV
 /// form, telemetry.hpp) and writes them as they come. Memory is the ring's,
 /// fixed at construction, whatever the duration.
@@ -25,8 +25,8 @@
 #include <string>
 #include <thread>
 
-#include "palpa/runtime/spsc_ring.hpp"
 #include "palpa/runtime/telemetry.hpp"
+#include "palpa/util/spsc_ring.hpp"
 
 namespace palpa::runtime {
 
@@ -84,7 +84,7 @@ private:
   std::unique_ptr<std::ofstream> owned_;
   std::ostream* os_;
   std::string name_;
-  SpscRing<SessionTelemetry> ring_;
+  util::SpscRing<SessionTelemetry> ring_;
   std::atomic<bool> quit_{false};
   std::atomic<bool> closed_{false};
   std::atomic<bool> write_failed_{false};

@@ -23,7 +23,7 @@
 
 #include "palpa/io/image.hpp"
 #include "palpa/io/plus_sequence.hpp"
-#include "palpa/runtime/spsc_ring.hpp"
+#include "palpa/util/spsc_ring.hpp"
 
 namespace palpa::runtime {
 
@@ -56,8 +56,8 @@ private:
 
   io::PlusSequenceWriter writer_;
   std::vector<Slot> slots_;
-  SpscRing<std::uint32_t> full_;  ///< producer -> writer
-  SpscRing<std::uint32_t> empty_; ///< writer -> producer
+  util::SpscRing<std::uint32_t> full_;  ///< producer -> writer
+  util::SpscRing<std::uint32_t> empty_; ///< writer -> producer
   std::atomic<bool> quit_{false};
   bool closed_ = false;
   std::atomic<long> offered_{0}, dropped_{0}, written_{0};

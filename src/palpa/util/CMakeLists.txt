@@ -1,3 +1,4 @@
 # Header-only helpers shared by every layer (no state, no dependencies):
-# require.hpp (parameter checks), triple_buffer.hpp (lock-free latest value).
+# require.hpp (parameter checks), triple_buffer.hpp (lock-free latest value),
+# spsc_ring.hpp (bounded lock-free queue from one thread to another).
 palpa_add_library(util)

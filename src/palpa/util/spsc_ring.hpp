@@ -21,7 +21,7 @@
 #include <string>
 #include <type_traits>
 
-namespace palpa::runtime {
+namespace palpa::util {
 
 template <class T>
 class SpscRing final {
@@ -90,4 +90,4 @@ private:
   std::uint64_t head_cache_ = 0;                      ///< consumer's last view of head_
 };
 
-} // namespace palpa::runtime
+} // namespace palpa::util

@@ -1,0 +1,95 @@
+#pragma once
+/// @file
+/// A DDS domain joined as a ROS 2 node on Cyclone DDS joins it, without ROS.
+///
+/// - Domain id: `ROS_DOMAIN_ID` (default 0), in [0, 232] (the largest id whose
+///   RTPS ports, 7400 + 250·id + ..., still fit in 16 bits with the default
+///   port mapping).
+/// - Discovery with multicast off (palpa's default): participants find each
+///   other through unicast peers. `ROS_AUTOMATIC_DISCOVERY_RANGE` as in ROS 2
+///   (Iron and later): LOCALHOST = only this host (loopback interface, peer
+///   127.0.0.1 at every participant index), SUBNET = the hosts the
+///   configured/static peers name, on the default interface (multicast only if
+///   `allow_multicast`), OFF = no automatic peer (static peers still used, as
+///   ROS 2 does). `ROS_STATIC_PEERS` (';'-separated addresses) adds peers in
+///   every range.
+/// - `CYCLONEDDS_URI`: a ROS 2 node on Cyclone appends the user's
+///   configuration after the one it derives from the variables above, so
+///   the user's file or XML has the last word. cyclone_config() does the
+///   same: our fragment first, then `CYCLONEDDS_URI`'s.
+///
+/// Configure-time only (allocates, throws std::invalid_argument naming the
+/// variable or key and the value).
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <dds/dds.h>
+
+namespace palpa::io {
+class YamlSection;
+}
+
+namespace palpa::transport::ros2 {
+
+enum class DiscoveryRange : std::uint8_t { off, localhost, subnet };
+
+struct DomainParams {
+  int domain_id = 0;                                ///< [0, 232]
+  DiscoveryRange range = DiscoveryRange::localhost; ///< ROS 2's default range
+  std::vector<std::string> static_peers;            ///< unicast peer addresses (IPv4 or host names)
+  std::string interface_address;                    ///< empty: 127.0.0.1 for localhost, else Cyclone's choice
+  bool allow_multicast = false;                     ///< off: discovery by unicast peers only
+  int max_participant_index = 9;                    ///< participants per host reachable by unicast, [0, 120]
+  std::string cyclonedds_uri;                       ///< appended to our configuration (CYCLONEDDS_URI)
+
+  void validate() const;
+  /// The defaults, then the ROS 2 environment variables over them:
+  /// ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS, CYCLONEDDS_URI.
+  /// Throws naming the variable on a bad value. `getenv` is injectable for tests.
+  static DomainParams from_environment(const DomainParams& defaults,
+                                       const char* (*getenv_fn)(const char*) = nullptr);
+  /// Keys: domain_id, discovery_range (off|localhost|subnet), static_peers
+  /// (list), interface_address, allow_multicast, max_participant_index.
+  static DomainParams from_yaml(const io::YamlSection& s, const DomainParams& defaults);
+};
+
+/// Parses a ROS_DOMAIN_ID value; throws "ROS_DOMAIN_ID = '<v>': expected ...".
+[[nodiscard]] int parse_domain_id(std::string_view text);
+/// Parses a ROS_AUTOMATIC_DISCOVERY_RANGE value (case-sensitive, as ROS 2).
+[[nodiscard]] DiscoveryRange parse_discovery_range(std::string_view text);
+/// Splits ROS_STATIC_PEERS at ';' (empty entries dropped).
+[[nodiscard]] std::vector<std::string> parse_static_peers(std::string_view text);
+
+/// The Cyclone configuration string for dds_create_domain: our XML fragment,
+/// then ",<cyclonedds_uri>" if set (Cyclone applies the later one last).
+[[nodiscard]] std::string cyclone_config(const DomainParams& p);
+
+/// One DDS participant in the domain of `params`. The domain is created once
+/// per process with cyclone_config() (a second Participant on the same
+/// domain id shares it, and its configuration: Cyclone has one per domain
+/// and process). Not copyable; deleting it deletes its readers and writers.
+class Participant final {
+public:
+  explicit Participant(const DomainParams& params);
+  ~Participant();
+  Participant(const Participant&) = delete;
+  Participant& operator=(const Participant&) = delete;
+  Participant(Participant&&) = delete;
+  Participant& operator=(Participant&&) = delete;
+
+  [[nodiscard]] dds_entity_t handle() const noexcept { return participant_; }
+  [[nodiscard]] const DomainParams& params() const noexcept { return params_; }
+
+private:
+  DomainParams params_;
+  dds_entity_t participant_ = 0;
+};
+
+/// "rt" + ros_name for an absolute ROS name ("/joint_states" -> "rt/joint_states").
+/// Throws unless the name starts with '/' and has only [A-Za-z0-9_/] (ROS 2 names).
+[[nodiscard]] std::string dds_topic_name(std::string_view ros_name);
+
+} // namespace palpa::transport::ros2

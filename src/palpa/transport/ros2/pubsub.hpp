@@ -1,0 +1,206 @@
+#pragma once
+/// @file
+/// Typed ROS 2 publishers and subscribers on a Participant (domain.hpp),
+/// with ROS 2's QoS profiles and plain CDR (XCDR1) on the wire.
+///
+/// Subscriber: Cyclone's own thread calls our listener, which takes the
+/// sample (Cyclone's loan), decodes it into the fixed-size Value and
+/// publishes it in a util::TripleBuffer. latest() (the cyclic side) is
+/// noexcept, wait-free and allocation-free.
+///
+/// Publisher: dds_write serialises into a buffer Cyclone allocates per
+/// sample and takes the writer's lock (and, reliable, may wait for
+/// resources), so it is not called from a 1 kHz loop: publish() pushes the
+/// Value into a bounded util::SpscRing and wakes the publisher's own writer
+/// thread (std::atomic notify: a futex wake only if the thread sleeps), which
+/// encodes and writes it. A full ring drops the value and counts it; the
+/// caller never waits. One thread per publisher: they sleep when idle, and
+/// the lifetime is the publisher's (no registry to keep consistent).
+///
+/// Construction and destruction: configure time (allocate, throw, block).
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <thread>
+
+#include <dds/dds.h>
+
+#include "palpa/transport/ros2/domain.hpp"
+#include "palpa/transport/ros2/messages.hpp"
+#include "palpa/util/spsc_ring.hpp"
+#include "palpa/util/triple_buffer.hpp"
+
+namespace palpa::transport::ros2 {
+
+/// ROS 2's profiles (rmw/qos_profiles.h): sensor data = best effort,
+/// volatile, keep last 5; default (commands, states) = reliable, volatile,
+/// keep last 10.
+enum class QosProfile : std::uint8_t { sensor_data, reliable };
+
+struct QosDeleter {
+  void operator()(dds_qos_t* q) const noexcept { dds_delete_qos(q); }
+};
+using QosPtr = std::unique_ptr<dds_qos_t, QosDeleter>;
+/// The profile with data representation XCDR1 only (what ROS 2 offers and accepts).
+[[nodiscard]] QosPtr make_qos(QosProfile profile);
+
+/// Creates the topic `rt/<ros_topic>` with `descriptor`; throws naming it.
+[[nodiscard]] dds_entity_t create_topic(const Participant& p, std::string_view ros_topic,
+                                        const dds_topic_descriptor_t* descriptor);
+/// Throws std::runtime_error "ros2 <what> on '<topic>': <Cyclone's reason>" if rc < 0.
+dds_entity_t check_entity(dds_entity_t rc, std::string_view what, std::string_view topic);
+
+/// Matched remote endpoints of a writer or reader (non-real-time).
+[[nodiscard]] int publication_matches(dds_entity_t writer);
+[[nodiscard]] int subscription_matches(dds_entity_t reader);
+
+template <class Value>
+class Publisher final {
+public:
+  using W = Wire<Value>;
+  /// `queue`: values buffered between publish() and the writer thread (power of two).
+  Publisher(const Participant& p, std::string_view ros_topic, QosProfile profile, std::size_t queue = 64)
+      : topic_(ros_topic), ring_(queue) {
+    const dds_entity_t topic = create_topic(p, ros_topic, W::descriptor());
+    const QosPtr qos = make_qos(profile);
+    writer_ = check_entity(dds_create_writer(p.handle(), topic, qos.get(), nullptr), "writer", topic_);
+    thread_ = std::thread([this] { run(); });
+  }
+  ~Publisher() {
+    stop_.store(true, std::memory_order_release);
+    kick_.fetch_add(1, std::memory_order_release);
+    kick_.notify_one();
+    thread_.join();
+    dds_delete(writer_);
+  }
+  Publisher(const Publisher&) = delete;
+  Publisher& operator=(const Publisher&) = delete;
+  Publisher(Publisher&&) = delete;
+  Publisher& operator=(Publisher&&) = delete;
+
+  /// Real-time safe: queues `v` for the writer thread; false (and counted) if the queue is full.
+  bool publish(const Value& v) noexcept {
+    if (!ring_.try_push(v)) {
+      dropped_.fetch_add(1, std::memory_order_relaxed);
+      return false;
+    }
+    kick_.fetch_add(1, std::memory_order_release);
+    kick_.notify_one();
+    return true;
+  }
+  /// Values dropped because the queue was full, and values handed to Cyclone.
+  [[nodiscard]] std::uint64_t dropped() const noexcept { return dropped_.load(std::memory_order_relaxed); }
+  [[nodiscard]] std::uint64_t written() const noexcept { return written_.load(std::memory_order_relaxed); }
+  /// Cyclone's refusals (dds_write < 0).
+  [[nodiscard]] std::uint64_t write_errors() const noexcept {
+    return write_errors_.load(std::memory_order_relaxed);
+  }
+  /// Matched readers (non-real-time).
+  [[nodiscard]] int matched() const { return publication_matches(writer_); }
+  [[nodiscard]] const std::string& ros_topic() const noexcept { return topic_; }
+  [[nodiscard]] dds_entity_t writer() const noexcept { return writer_; }
+
+private:
+  void run() noexcept {
+    typename W::Msg msg{};
+    Value v{};
+    while (true) {
+      const std::uint32_t seen = kick_.load(std::memory_order_acquire);
+      while (ring_.try_pop(v)) {
+        W::encode(v, msg);
+        if (dds_write(writer_, &msg) < 0) {
+          write_errors_.fetch_add(1, std::memory_order_relaxed);
+        } else {
+          written_.fetch_add(1, std::memory_order_relaxed);
+        }
+      }
+      if (stop_.load(std::memory_order_acquire)) {
+        return;
+      }
+      kick_.wait(seen, std::memory_order_acquire);
+    }
+  }
+
+  std::string topic_;
+  util::SpscRing<Value> ring_;
+  dds_entity_t writer_ = 0;
+  std::atomic<std::uint32_t> kick_{0};
+  std::atomic<bool> stop_{false};
+  std::atomic<std::uint64_t> dropped_{0};
+  std::atomic<std::uint64_t> written_{0};
+  std::atomic<std::uint64_t> write_errors_{0};
+  std::thread thread_;
+};
+
+template <class Value>
+class Subscriber final {
+public:
+  using W = Wire<Value>;
+  /// Runs on Cyclone's thread for every valid sample (default: Wire::decode).
+  using Decode = std::function<void(const typename W::Msg&, Value&)>;
+
+  Subscriber(const Participant& p, std::string_view ros_topic, QosProfile profile, Decode decode = {})
+      : topic_(ros_topic), decode_(decode ? std::move(decode) : Decode(&W::decode)) {
+    const dds_entity_t topic = create_topic(p, ros_topic, W::descriptor());
+    const QosPtr qos = make_qos(profile);
+    dds_listener_t* listener = dds_create_listener(this);
+    dds_lset_data_available(listener, &Subscriber::on_data);
+    reader_ = dds_create_reader(p.handle(), topic, qos.get(), listener);
+    dds_delete_listener(listener);
+    check_entity(reader_, "reader", topic_);
+  }
+  /// Deleting the reader waits for a listener call in progress.
+  ~Subscriber() { dds_delete(reader_); }
+  Subscriber(const Subscriber&) = delete;
+  Subscriber& operator=(const Subscriber&) = delete;
+  Subscriber(Subscriber&&) = delete;
+  Subscriber& operator=(Subscriber&&) = delete;
+
+  /// Real-time safe. Copies the latest value into `out` and returns how many
+  /// samples have arrived so far (0: none yet, `out` untouched).
+  std::uint64_t latest(Value& out) noexcept {
+    const Slot& s = buffer_.read();
+    if (s.count != 0) {
+      out = s.value;
+    }
+    return s.count;
+  }
+  /// Matched writers (non-real-time).
+  [[nodiscard]] int matched() const { return subscription_matches(reader_); }
+  [[nodiscard]] const std::string& ros_topic() const noexcept { return topic_; }
+
+private:
+  struct Slot {
+    Value value{};
+    std::uint64_t count = 0;
+  };
+
+  static void on_data(dds_entity_t reader, void* arg) {
+    auto* self = static_cast<Subscriber*>(arg);
+    void* samples[1] = {nullptr};
+    dds_sample_info_t info[1];
+    while (dds_take(reader, samples, info, 1, 1) > 0) {
+      if (info[0].valid_data) {
+        Slot& slot = self->buffer_.write_buffer();
+        slot.value = Value{};
+        self->decode_(*static_cast<const typename W::Msg*>(samples[0]), slot.value);
+        slot.count = ++self->received_;
+        self->buffer_.publish();
+      }
+      dds_return_loan(reader, samples, 1);
+      samples[0] = nullptr;
+    }
+  }
+
+  std::string topic_;
+  Decode decode_;
+  util::TripleBuffer<Slot> buffer_;
+  std::uint64_t received_ = 0; // listener thread only
+  dds_entity_t reader_ = 0;
+};
+
+} // namespace palpa::transport::ros2

@@ -1,0 +1,12 @@
+# ROS 2 (DDS) transport: wire layer, interop with an independent Fast DDS
+# peer (Debian libfastrtps-dev 2.9, libfastcdr-dev), and the ros2 backends.
+# Each test uses its own DDS domain id (its own ports), so ctest may run them
+# in parallel without cross-talk; all traffic is on 127.0.0.1, multicast off.
+find_package(fastrtps REQUIRED)
+find_package(fastcdr REQUIRED)
+add_library(palpa_fastdds_peer STATIC fastdds_peer.cpp)
+target_link_libraries(palpa_fastdds_peer PUBLIC fastrtps fastcdr)
+target_include_directories(palpa_fastdds_peer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
+palpa_add_test(test_ros2_wire SOURCES test_ros2_wire.cpp DEPS palpa::transport_ros2)
+palpa_add_test(test_ros2_fastdds SOURCES test_ros2_fastdds.cpp DEPS palpa::transport_ros2 palpa_fastdds_peer)
