@@ -10,3 +10,5 @@ target_include_directories(palpa_fastdds_peer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
 
 palpa_add_test(test_ros2_wire SOURCES test_ros2_wire.cpp DEPS palpa::transport_ros2)
 palpa_add_test(test_ros2_fastdds SOURCES test_ros2_fastdds.cpp DEPS palpa::transport_ros2 palpa_fastdds_peer)
+palpa_add_test(test_ros2_devices SOURCES test_ros2_devices.cpp
+  DEPS palpa::transport_ros2 palpa_fastdds_peer palpa_test_support)
