@@ -18,3 +18,7 @@ add_executable(recorder_soak recorder_soak.cpp)
 target_link_libraries(recorder_soak PRIVATE palpa::runtime fmt::fmt)
 palpa_warnings(recorder_soak)
 target_compile_definitions(bench_sim PRIVATE PALPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# ROS 2 (DDS) round-trip latency against the Fast DDS echo peer of the tests.
+if(TARGET palpa_transport_ros2 AND TARGET palpa_fastdds_peer)
+  palpa_add_bench(bench_ros2 SOURCES bench_ros2.cpp DEPS palpa::transport_ros2 palpa::runtime palpa_fastdds_peer)
+endif()

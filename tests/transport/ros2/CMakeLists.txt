@@ -12,3 +12,8 @@ palpa_add_test(test_ros2_wire SOURCES test_ros2_wire.cpp DEPS palpa::transport_r
 palpa_add_test(test_ros2_fastdds SOURCES test_ros2_fastdds.cpp DEPS palpa::transport_ros2 palpa_fastdds_peer)
 palpa_add_test(test_ros2_devices SOURCES test_ros2_devices.cpp
   DEPS palpa::transport_ros2 palpa_fastdds_peer palpa_test_support)
+# The echo peer as a process of its own (bench/bench_ros2.cpp across network
+# namespaces, scripts/ros2_netns_latency.sh).
+add_executable(fastdds_echo fastdds_echo.cpp)
+target_link_libraries(fastdds_echo PRIVATE palpa_fastdds_peer)
+palpa_warnings(fastdds_echo)

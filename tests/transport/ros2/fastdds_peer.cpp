@@ -204,25 +204,33 @@ struct Peer::Impl {
   }
 };
 
-Peer::Peer(int domain_id) : impl_(std::make_unique<Impl>()) {
-  using eprosima::fastrtps::rtps::IPLocator;
+namespace {
+void set_ipv4(eprosima::fastrtps::rtps::Locator_t& l, const std::string& address) {
+  if (!eprosima::fastrtps::rtps::IPLocator::setIPv4(l, address)) {
+    throw std::runtime_error("fastdds peer: not an IPv4 address: " + address);
+  }
+}
+} // namespace
+
+Peer::Peer(const PeerOptions& options) : impl_(std::make_unique<Impl>()) {
+  const int domain_id = options.domain_id;
   using eprosima::fastrtps::rtps::Locator_t;
   dds::DomainParticipantQos q;
   q.name("palpa_fastdds_peer");
   q.transport().use_builtin_transports = false;
   auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
-  udp->interfaceWhiteList.emplace_back("127.0.0.1");
+  udp->interfaceWhiteList.emplace_back(options.address);
   q.transport().user_transports.push_back(udp);
   q.wire_protocol().participant_id = 5;
   // Multicast off: a unicast metatraffic locator (the well-known port of
   // participant 5) and initial peers at Cyclone's first participant indices.
   Locator_t meta;
-  IPLocator::setIPv4(meta, 127, 0, 0, 1);
+  set_ipv4(meta, options.address);
   q.wire_protocol().builtin.metatrafficUnicastLocatorList.push_back(meta);
   const auto& ports = q.wire_protocol().port;
   for (int index = 0; index < 5; ++index) {
     Locator_t peer;
-    IPLocator::setIPv4(peer, 127, 0, 0, 1);
+    set_ipv4(peer, options.peer_address);
     peer.port = ports.portBase + ports.domainIDGain * static_cast<std::uint32_t>(domain_id) + ports.offsetd1 +
                 ports.participantIDGain * static_cast<std::uint32_t>(index);
     q.wire_protocol().builtin.initialPeersList.push_back(peer);

@@ -8,13 +8,15 @@
 /// fields in .msg order). The DDS type name is a constructor argument, so a
 /// test can register a wrong one and check that nothing matches.
 ///
-/// The participant uses UDPv4 on 127.0.0.1 only, multicast off, a fixed
-/// participant id (5), and reaches Cyclone through unicast initial peers at
-/// participant indices 0..4 of the same domain.
+/// The participant uses UDPv4 on one address only (127.0.0.1 by default),
+/// multicast off, a fixed participant id (5), and reaches Cyclone through
+/// unicast initial peers at participant indices 0..4 of the same domain on
+/// the peer address.
 
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -78,9 +80,16 @@ public:
   }
   [[nodiscard]] virtual int matched() const = 0;
   EncapsulationLog encapsulation;
+  /// Called on Fast DDS's thread for every sample instead of keeping it (an echo), if set
+  /// before the first sample.
+  std::function<void(const T&)> on_sample;
 
 protected:
   void add(const T& v) {
+    if (on_sample) {
+      on_sample(v);
+      return;
+    }
     const std::lock_guard lock(mutex_);
     samples_.push_back(v);
   }
@@ -103,9 +112,17 @@ public:
   [[nodiscard]] virtual int matched() const = 0;
 };
 
+/// Where the peer lives and whom it contacts (IPv4, dotted).
+struct PeerOptions {
+  int domain_id = 0;
+  std::string address = "127.0.0.1";      ///< the only interface it uses
+  std::string peer_address = "127.0.0.1"; ///< the Cyclone side's host (unicast initial peers)
+};
+
 class Peer {
 public:
-  explicit Peer(int domain_id);
+  explicit Peer(int domain_id) : Peer(PeerOptions{domain_id}) {}
+  explicit Peer(const PeerOptions& options);
   ~Peer();
   Peer(const Peer&) = delete;
   Peer& operator=(const Peer&) = delete;

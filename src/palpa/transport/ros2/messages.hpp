@@ -88,25 +88,56 @@ struct JoyValue {
   std::array<bool, kMaxButtons> button{};
 };
 
+/// Per value: `Msg` (the generated C type), descriptor(), and
+/// encode(const Value&, Msg&) / decode(const Msg&, Value&), both noexcept
+/// and allocation-free (messages.cpp).
 template <class Value>
-struct Wire; // Msg, descriptor(), ros_type, encode(const Value&, Msg&), decode(const Msg&, Value&)
+struct Wire;
 
-#define PALPA_ROS2_WIRE(VALUE, MSG, ROS_TYPE)                                                                \
-  template <>                                                                                                \
-  struct Wire<VALUE> {                                                                                       \
-    using Msg = MSG;                                                                                         \
-    static constexpr const char* ros_type = ROS_TYPE;                                                        \
-    static const dds_topic_descriptor_t* descriptor() noexcept { return &MSG##_desc; }                       \
-    static void encode(const VALUE& v, Msg& m) noexcept;                                                     \
-    static void decode(const Msg& m, VALUE& v) noexcept;                                                     \
-  }
-PALPA_ROS2_WIRE(WrenchStampedValue, geometry_msgs_msg_dds__WrenchStamped_, "geometry_msgs/msg/WrenchStamped");
-PALPA_ROS2_WIRE(PoseStampedValue, geometry_msgs_msg_dds__PoseStamped_, "geometry_msgs/msg/PoseStamped");
-PALPA_ROS2_WIRE(TwistStampedValue, geometry_msgs_msg_dds__TwistStamped_, "geometry_msgs/msg/TwistStamped");
-PALPA_ROS2_WIRE(Float64ArrayValue, std_msgs_msg_dds__Float64MultiArray_, "std_msgs/msg/Float64MultiArray");
-PALPA_ROS2_WIRE(StringValue, std_msgs_msg_dds__String_, "std_msgs/msg/String");
-PALPA_ROS2_WIRE(JointStateValue, sensor_msgs_msg_dds__JointState_, "sensor_msgs/msg/JointState");
-PALPA_ROS2_WIRE(JoyValue, sensor_msgs_msg_dds__Joy_, "sensor_msgs/msg/Joy");
-#undef PALPA_ROS2_WIRE
+template <class M, const dds_topic_descriptor_t* Descriptor>
+struct WireBase {
+  using Msg = M;
+  static const dds_topic_descriptor_t* descriptor() noexcept { return Descriptor; }
+};
+template <>
+struct Wire<WrenchStampedValue>
+    : WireBase<geometry_msgs_msg_dds__WrenchStamped_, &geometry_msgs_msg_dds__WrenchStamped__desc> {
+  static void encode(const WrenchStampedValue& v, Msg& m) noexcept;
+  static void decode(const Msg& m, WrenchStampedValue& v) noexcept;
+};
+template <>
+struct Wire<PoseStampedValue>
+    : WireBase<geometry_msgs_msg_dds__PoseStamped_, &geometry_msgs_msg_dds__PoseStamped__desc> {
+  static void encode(const PoseStampedValue& v, Msg& m) noexcept;
+  static void decode(const Msg& m, PoseStampedValue& v) noexcept;
+};
+template <>
+struct Wire<TwistStampedValue>
+    : WireBase<geometry_msgs_msg_dds__TwistStamped_, &geometry_msgs_msg_dds__TwistStamped__desc> {
+  static void encode(const TwistStampedValue& v, Msg& m) noexcept;
+  static void decode(const Msg& m, TwistStampedValue& v) noexcept;
+};
+template <>
+struct Wire<Float64ArrayValue>
+    : WireBase<std_msgs_msg_dds__Float64MultiArray_, &std_msgs_msg_dds__Float64MultiArray__desc> {
+  static void encode(const Float64ArrayValue& v, Msg& m) noexcept;
+  static void decode(const Msg& m, Float64ArrayValue& v) noexcept;
+};
+template <>
+struct Wire<StringValue> : WireBase<std_msgs_msg_dds__String_, &std_msgs_msg_dds__String__desc> {
+  static void encode(const StringValue& v, Msg& m) noexcept;
+  static void decode(const Msg& m, StringValue& v) noexcept;
+};
+template <>
+struct Wire<JointStateValue>
+    : WireBase<sensor_msgs_msg_dds__JointState_, &sensor_msgs_msg_dds__JointState__desc> {
+  static void encode(const JointStateValue& v, Msg& m) noexcept;
+  static void decode(const Msg& m, JointStateValue& v) noexcept;
+};
+template <>
+struct Wire<JoyValue> : WireBase<sensor_msgs_msg_dds__Joy_, &sensor_msgs_msg_dds__Joy__desc> {
+  static void encode(const JoyValue& v, Msg& m) noexcept;
+  static void decode(const Msg& m, JoyValue& v) noexcept;
+};
 
 } // namespace palpa::transport::ros2
