@@ -41,8 +41,14 @@ for ns in "$a" "$b"; do
 done
 ip -n "$a" link set veth_dds_a up
 ip -n "$b" link set veth_dds_b up
+# Wait until the pair has carrier (Fast DDS lists only running interfaces).
+for _ in $(seq 50); do
+  ip -n "$b" link show veth_dds_b | grep -q 'LOWER_UP' && ip -n "$a" link show veth_dds_a | grep -q 'LOWER_UP' && break
+  sleep 0.1
+done
 
-ip netns exec "$b" "$echo_peer" "$domain" 10.231.0.2 10.231.0.1 $((2 * seconds + 120)) &
+# Fast DDS logs on stdout: keep stdout for the JSON.
+ip netns exec "$b" "$echo_peer" "$domain" 10.231.0.2 10.231.0.1 $((2 * seconds + 120)) 1>&2 &
 echo_pid=$!
 ip netns exec "$a" env ROS_DOMAIN_ID="$domain" ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ROS_STATIC_PEERS=10.231.0.2 \
   CYCLONEDDS_URI='<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface address="10.231.0.1"/></Interfaces></General></Domain></CycloneDDS>' \
