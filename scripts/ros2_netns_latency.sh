@@ -47,8 +47,11 @@ for _ in $(seq 50); do
   sleep 0.1
 done
 
-# Fast DDS logs on stdout: keep stdout for the JSON.
-ip netns exec "$b" "$echo_peer" "$domain" 10.231.0.2 10.231.0.1 $((2 * seconds + 120)) 1>&2 &
+# Fast DDS logs on stdout: keep stdout for the JSON. With FIFO, the echo
+# peer runs SCHED_FIFO too (as the robot's driver would).
+rt=()
+[[ "$fifo" == 1 ]] && rt=(chrt -f 80)
+ip netns exec "$b" "${rt[@]}" "$echo_peer" "$domain" 10.231.0.2 10.231.0.1 $((2 * seconds + 120)) 1>&2 &
 echo_pid=$!
 ip netns exec "$a" env ROS_DOMAIN_ID="$domain" ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ROS_STATIC_PEERS=10.231.0.2 \
   CYCLONEDDS_URI='<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface address="10.231.0.1"/></Interfaces></General></Domain></CycloneDDS>' \
