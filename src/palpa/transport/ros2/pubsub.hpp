@@ -15,9 +15,12 @@
 /// thread (std::atomic notify: a futex wake only if the thread sleeps), which
 /// encodes and writes it. A full ring drops the value and counts it; the
 /// caller never waits. One thread per publisher: they sleep when idle, and
-/// the lifetime is the publisher's (no registry to keep consistent).
+/// the lifetime is the publisher's (no registry to keep consistent). The
+/// ring has one producer: publish() from one thread at a time (the loop's,
+/// or configure-time code while the loop is stopped).
 ///
 /// Construction and destruction: configure time (allocate, throw, block).
+/// Publishers and subscribers are destroyed before their Participant.
 
 #include <atomic>
 #include <cstdint>
