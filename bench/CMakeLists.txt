@@ -20,9 +20,12 @@ palpa_warnings(recorder_soak)
 target_compile_definitions(bench_sim PRIVATE PALPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # OpenIGTLink RF stream (PLUS-like libOpenIGTLink sender -> IgtlScanner) and
 # IgtlServer::publish(); the peer helpers are the interop tests' own.
-if(TARGET palpa_transport_igtl)
-  include(PalpaOpenIGTLink)
-  palpa_add_bench(bench_igtl SOURCES bench_igtl.cpp ${PROJECT_SOURCE_DIR}/tests/transport/igtl/igtl_peer.cpp
-    DEPS palpa::transport_igtl palpa_openigtlink)
-  target_include_directories(bench_igtl PRIVATE ${PROJECT_SOURCE_DIR}/tests/transport/igtl)
+include(PalpaOpenIGTLink)
+palpa_add_bench(bench_igtl SOURCES bench_igtl.cpp ${PROJECT_SOURCE_DIR}/tests/transport/igtl/igtl_peer.cpp
+  DEPS palpa::transport_igtl palpa_openigtlink)
+target_include_directories(bench_igtl PRIVATE ${PROJECT_SOURCE_DIR}/tests/transport/igtl)
+# ROS 2 (DDS) round-trip latency against the Fast DDS echo peer of the tests
+# (tests/ is added before bench/).
+if(TARGET palpa_fastdds_peer)
+  palpa_add_bench(bench_ros2 SOURCES bench_ros2.cpp DEPS palpa::transport_ros2 palpa::runtime palpa_fastdds_peer)
 endif()

@@ -1,3 +1,2 @@
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/igtl/CMakeLists.txt)
-  add_subdirectory(igtl)
-endif()
+add_subdirectory(igtl)
+add_subdirectory(ros2)

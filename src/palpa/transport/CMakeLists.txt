@@ -1,4 +1,4 @@
-# Real-device backends (DESIGN.md, "backends"): one folder per transport.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/igtl/CMakeLists.txt)
-  add_subdirectory(igtl)
-endif()
+# Transports behind the hw:: interfaces (DESIGN.md, "backends"): one folder
+# and library each.
+add_subdirectory(igtl)
+add_subdirectory(ros2)
