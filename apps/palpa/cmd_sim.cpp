@@ -18,6 +18,7 @@
 #include "console_observer.hpp"
 #include "igtl_observer.hpp"
 #include "palpa/runtime/session.hpp"
+#include "ros2_observer.hpp"
 
 namespace palpa::apps {
 
@@ -83,6 +84,8 @@ void add_sim(CLI::App& app, CommandList& commands) {
     std::string web_root;
     std::string record_rf;
     std::optional<double> handler_timeout_s; ///< default: console.handler_timeout_s
+    bool ros2 = false;
+    double ros2_rate_hz = 100.0;
     bool igtl = false;
     std::string igtl_bind = "127.0.0.1";
     int igtl_port = 18944;
@@ -117,6 +120,12 @@ void add_sim(CLI::App& app, CommandList& commands) {
                   "supervisor.haptic_timeout_s)")
       ->check(CLI::Range(runtime::ConsoleSetup::kMinHandlerTimeout_s,
                          runtime::ConsoleSetup::kMaxHandlerTimeout_s));
+  sub->add_flag("--ros2", opt->ros2,
+                "Publish the session on ROS 2 topics over DDS (/palpa/wrench, /palpa/probe_pose, "
+                "/palpa/haptic_force, /palpa/mode; ROS_DOMAIN_ID and the discovery variables are honoured)");
+  sub->add_option("--ros2-rate", opt->ros2_rate_hz,
+                  "Rate of the --ros2 topics, Hz (default 100; 1000: every tick)")
+      ->check(CLI::Range(0.1, 1000.0));
   sub->add_flag(
       "--igtl", opt->igtl,
       "Serve the images and the probe pose over OpenIGTLink for 3D Slicer's OpenIGTLinkIF: IMAGE Bmode "
@@ -170,6 +179,15 @@ void add_sim(CLI::App& app, CommandList& commands) {
       so.realtime = true;
       console = std::make_unique<ConsoleObserver>(std::move(c));
       so.observers.push_back(console.get());
+    }
+    std::unique_ptr<Ros2Observer> ros2;
+    if (opt->ros2) {
+      Ros2ObserverParams rp;
+      rp.domain = transport::ros2::DomainParams::from_environment(rp.domain);
+      rp.rate_hz = opt->ros2_rate_hz;
+      rp.base_frame = cfg.product.robot.base_link;
+      ros2 = std::make_unique<Ros2Observer>(rp, &std::cout);
+      so.observers.push_back(ros2.get());
     }
     std::unique_ptr<IgtlObserver> igtl;
     if (opt->igtl) {

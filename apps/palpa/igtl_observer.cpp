@@ -26,7 +26,9 @@ void IgtlObserver::on_configured(const runtime::SessionView& view) {
   }
 }
 
-int IgtlObserver::port() const noexcept { return server_ ? server_->port() : 0; }
+int IgtlObserver::port() const noexcept {
+  return server_ ? server_->port() : 0;
+}
 
 void IgtlObserver::after_tick(const runtime::TickView& v) noexcept {
   if (v.out.robot_read != hw::Status::ok) {
@@ -50,11 +52,12 @@ void IgtlObserver::on_end(std::vector<std::string>& notes) {
     return;
   }
   const transport::igtl::IgtlServerStats s = server_->stats();
-  notes.push_back(fmt::format("OpenIGTLink server port {}: {} frames published, {} encoded, {} sent to clients, {} "
-                              "skipped by busy clients; {} clients connected, {} refused; {} frames rejected "
-                              "(shape); sender CPU {:.2f} s",
-                              server_->port(), s.published, s.encoded, s.sent, s.dropped, s.accepted, s.refused,
-                              rejected_, server_->sender_cpu_s()));
+  notes.push_back(
+      fmt::format("OpenIGTLink server port {}: {} frames published, {} encoded, {} sent to clients, {} "
+                  "skipped by busy clients; {} clients connected, {} refused; {} frames rejected "
+                  "(shape); sender CPU {:.2f} s",
+                  server_->port(), s.published, s.encoded, s.sent, s.dropped, s.accepted, s.refused,
+                  rejected_, server_->sender_cpu_s()));
 }
 
 } // namespace palpa::apps

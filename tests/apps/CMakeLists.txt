@@ -3,3 +3,6 @@ add_dependencies(palpa_cli_tests palpa)
 # `palpa sim --igtl` against libOpenIGTLink's own client (tests/transport/igtl/igtl_peer.hpp).
 palpa_add_test(palpa_sim_igtl_tests SOURCES test_sim_igtl.cpp DEPS palpa_igtl_peer)
 add_dependencies(palpa_sim_igtl_tests palpa)
+# `palpa sim --ros2` against the independent Fast DDS peer (tests/transport/ros2/fastdds_peer.hpp).
+palpa_add_test(palpa_sim_ros2_tests SOURCES test_sim_ros2.cpp DEPS palpa_fastdds_peer)
+add_dependencies(palpa_sim_ros2_tests palpa)

@@ -17,9 +17,9 @@ struct CommandResult {
   std::string output; ///< stdout and stderr together
 };
 
-/// Runs `palpa <args>` (the binary of this build) and captures its output.
-inline CommandResult run_palpa(const std::string& args) {
-  const std::string cmd = std::string(PALPA_BINARY_DIR) + "/palpa " + args + " 2>&1";
+/// Runs a shell command (this build's palpa in it), stdout and stderr captured.
+inline CommandResult run_palpa_command(const std::string& command) {
+  const std::string cmd = command + " 2>&1";
   CommandResult r;
   FILE* pipe = popen(cmd.c_str(), "r");
   if (pipe == nullptr) {
@@ -33,6 +33,16 @@ inline CommandResult run_palpa(const std::string& args) {
   const int status = pclose(pipe);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
+}
+
+/// Runs `palpa <args>` (the binary of this build) and captures its output.
+inline CommandResult run_palpa(const std::string& args) {
+  return run_palpa_command(std::string(PALPA_BINARY_DIR) + "/palpa " + args);
+}
+
+/// Runs `env <assignments> palpa <args>`, e.g. assignments "ROS_DOMAIN_ID=7".
+inline CommandResult run_palpa_env(const std::string& assignments, const std::string& args) {
+  return run_palpa_command("env " + assignments + " " + std::string(PALPA_BINARY_DIR) + "/palpa " + args);
 }
 
 /// A fresh, empty folder under the system temp folder, removed on destruction.

@@ -173,6 +173,7 @@ public:
   }
   [[nodiscard]] const control::StiffnessEstimator& stiffness_estimator() const noexcept { return k_est_; }
   [[nodiscard]] const TickOutput& last() const noexcept { return out_; }
+  [[nodiscard]] const ProductConfig& config() const noexcept { return cfg_; }
   /// SafeStop entries (time, cause), oldest first; at most kFaultLogCapacity.
   [[nodiscard]] std::size_t fault_count() const noexcept { return n_faults_; }
   [[nodiscard]] const FaultEvent& fault_event(std::size_t i) const noexcept { return faults_[i]; }

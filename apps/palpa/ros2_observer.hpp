@@ -1,0 +1,64 @@
+#pragma once
+/// @file
+/// `palpa sim --ros2`: the session on ROS 2 topics (Cyclone DDS as a ROS 2
+/// node on Cyclone publishes them; transport/ros2), for rviz2, Foxglove or
+/// ros2 topic echo:
+///   /palpa/wrench        geometry_msgs/WrenchStamped  the compensated contact wrench, probe frame
+///   /palpa/probe_pose    geometry_msgs/PoseStamped    br_M_cp, in the robot base
+///   /palpa/haptic_force  geometry_msgs/WrenchStamped  the rendered force along the handler's z
+///   /palpa/mode          std_msgs/String              the telemetry's mode word
+/// at `rate_hz` (every 1 kHz tick at 1000; 100 by default), sensor-data QoS
+/// (best effort, keep last 5). Publishing from the control thread only
+/// queues the value (pubsub.hpp: a bounded ring and the publisher's own
+/// writer thread); a full queue drops and counts. The domain, discovery
+/// range and peers come from the ROS 2 environment (ROS_DOMAIN_ID,
+/// ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS, CYCLONEDDS_URI).
+/// The strain and B-mode images (sensor_msgs/Image) are not published yet.
+
+#include <memory>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "palpa/runtime/session.hpp"
+#include "palpa/transport/ros2/domain.hpp"
+#include "palpa/transport/ros2/messages.hpp"
+#include "palpa/transport/ros2/pubsub.hpp"
+
+namespace palpa::apps {
+
+struct Ros2ObserverParams {
+  transport::ros2::DomainParams domain{};
+  double rate_hz = 100.0;                 ///< (0, 1000]: every n-th 1 kHz tick
+  std::string base_frame = "base_link";   ///< frame_id of the pose (the robot base)
+  std::string probe_frame = "probe";      ///< frame_id of the contact wrench
+  std::string handler_frame = "handler";  ///< frame_id of the haptic force
+  void validate() const;                  ///< throws std::invalid_argument naming the field
+};
+
+class Ros2Observer final : public runtime::SessionObserver {
+public:
+  Ros2Observer(Ros2ObserverParams p, std::ostream* progress = nullptr);
+  ~Ros2Observer() override;
+  Ros2Observer(const Ros2Observer&) = delete;
+  Ros2Observer& operator=(const Ros2Observer&) = delete;
+  Ros2Observer(Ros2Observer&&) = delete;
+  Ros2Observer& operator=(Ros2Observer&&) = delete;
+
+  /// Joins the domain and creates the publishers (throws naming the topic).
+  void on_configured(const runtime::SessionView& view) override;
+  void after_tick(const runtime::TickView& v) noexcept override;
+  void on_end(std::vector<std::string>& notes) override;
+
+private:
+  Ros2ObserverParams p_;
+  std::ostream* progress_;
+  long every_ = 10, tick_ = 0;
+  transport::ros2::Name base_{}, probe_{}, handler_{};
+  std::unique_ptr<transport::ros2::Participant> participant_;
+  std::unique_ptr<transport::ros2::Publisher<transport::ros2::WrenchStampedValue>> wrench_, haptic_;
+  std::unique_ptr<transport::ros2::Publisher<transport::ros2::PoseStampedValue>> pose_;
+  std::unique_ptr<transport::ros2::Publisher<transport::ros2::StringValue>> mode_;
+};
+
+} // namespace palpa::apps
