@@ -6,10 +6,9 @@
 // coincide with the simulator's (no inverse crime: another discretisation of
 // the geometry and of the moduli). Bars: background within 10 % of its
 // true modulus (also in bands at 2 cm and 6 cm depth), each inclusion's
-// interior median within 20 %. Not met: the background band at 2 cm in three
-// of the six phantoms (-14 %, -15 %, -14 %: the near-surface contact mismatch
-// between the two meshes, modulus.hpp "Regularisation"); that band is
-// asserted at kShallowBandBar, not at the 10 %.
+// interior median within 20 %, on every phantom. (Before the contact-state
+// fit, modulus.hpp "Contact edge", the 2 cm band missed 10 % in three of the
+// six: -14 %, -15 %, -14 %, the two meshes' contact edges a node apart.)
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -163,9 +162,8 @@ sim::Inclusion sphere(double x_m, double depth_m, double radius_m, double modulu
   return in;
 }
 
-constexpr double kBackgroundBar = 0.10;  // the bar
-constexpr double kInclusionBar = 0.20;   // the bar
-constexpr double kShallowBandBar = 0.20; // NOT the 10 % (see the file comment)
+constexpr double kBackgroundBar = 0.10; // the bar
+constexpr double kInclusionBar = 0.20;  // the bar
 
 void expect_bars(const char* name, const Case& c, const ModulusWorkspace& ws) {
   const Accuracy a = evaluate(c, ws.modulus);
@@ -180,7 +178,7 @@ void expect_bars(const char* name, const Case& c, const ModulusWorkspace& ws) {
   }
   std::printf("\n");
   EXPECT_LT(std::abs(a.background_err), kBackgroundBar) << name;
-  EXPECT_LT(std::abs(a.band_err[0]), kShallowBandBar) << name << " background at 2 cm";
+  EXPECT_LT(std::abs(a.band_err[0]), kBackgroundBar) << name << " background at 2 cm";
   EXPECT_LT(std::abs(a.band_err[1]), kBackgroundBar) << name << " background at 6 cm";
   for (std::size_t k = 0; k < a.inclusion_err.size(); ++k) {
     EXPECT_LT(std::abs(a.inclusion_err[k]), kInclusionBar) << name << " inclusion " << k;

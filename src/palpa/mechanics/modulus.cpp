@@ -45,6 +45,12 @@ void validate(const ModulusParams& p, const ImagingGeometry& g) {
         p.min_relative_strain, "in [0, 1)");
   check(p.surface_layer_m >= 0.0 && p.surface_layer_m < 0.5 * p.domain_depth_m, "surface_layer_m",
         p.surface_layer_m, "in [0, depth/2)");
+  check(p.contact_fit_depth_m >= 0.0 && p.contact_fit_depth_m < 0.5 * p.domain_depth_m, "contact_fit_depth_m",
+        p.contact_fit_depth_m, "in [0, depth/2)");
+  check(p.contact_search_events >= 0 && p.contact_search_events <= 6, "contact_search_events",
+        p.contact_search_events, "in [0, 6]");
+  check(p.contact_fit_steps >= 1 && p.contact_fit_steps <= 1000, "contact_fit_steps", p.contact_fit_steps,
+        "in [1, 1000]");
   check(p.smoothing_passes >= 0 && p.smoothing_passes <= 10, "smoothing_passes", p.smoothing_passes,
         "in [0, 10]");
   if (!g.probe.convex || !(g.probe.transducer_radius_m > 0.0)) {
@@ -65,7 +71,126 @@ double median_of(std::vector<double>& v, std::size_t n) noexcept {
   return *mid;
 }
 
+// Model axial strain (compression positive, −nᵀ ε n) of the field u at
+// pixel k placed at depth y.
+double axial_model_strain(const Mesh& m, const Eigen::VectorXd& u, double x, double y, double nx,
+                          double ny) noexcept {
+  const Eigen::Vector3d eps = strain_at(m, u, x, y);
+  return -(nx * nx * eps[0] + ny * ny * eps[1] + nx * ny * eps[2]);
+}
+
 } // namespace
+
+// The contact-state fit of the file comment ("Contact edge"): leaves the
+// pair's model increment u(d_b) - u(d_a) in ws.u_post_ and returns d_a.
+double fit_contact_increment(const ModulusParams& p, ModulusWorkspace& ws, const io::FloatMap& strain,
+                             double d_pre, double force_increment_n) noexcept {
+  const ContactSolution& sol = ws.solution_;
+  const Mesh& m = ws.mesh_;
+  const double w = sol.elevation_width_m;
+  const auto d_post_of = [&](double d_a) {
+    return sol.indentation_for_force_m(std::max(w * sol.line_load_n_per_m(d_a) + force_increment_n, 0.0));
+  };
+  const auto increment = [&](double d_a) {
+    sol.displacement(d_a, ws.u_pre_);
+    sol.displacement(d_post_of(d_a), ws.u_post_);
+    ws.u_post_ -= ws.u_pre_;
+    return d_a;
+  };
+  const int n_int = static_cast<int>(sol.d_start_m.size());
+  if (p.contact_fit_depth_m <= 0.0 || p.contact_search_events == 0 || n_int < 2) {
+    return increment(d_pre);
+  }
+  // Window of trial pre-indentations: contact_search_events intervals
+  // either side of the F_pre one.
+  const auto start = [&](int k) { return sol.d_start_m[static_cast<std::size_t>(k)]; };
+  const int k0 = std::max(0, sol.interval(d_pre));
+  const int k_lo = std::max(0, k0 - p.contact_search_events);
+  const int k_hi = std::min(n_int - 1, k0 + p.contact_search_events);
+  const double d_lo = start(k_lo);
+  const double d_hi = k_hi + 1 < n_int ? start(k_hi + 1) : d_pre + (d_pre - d_lo);
+  const double span_lo = std::min(d_lo, d_post_of(d_lo));
+  const double span_hi = std::max(d_hi, d_post_of(d_hi));
+  const int k_first = std::max(0, sol.interval(span_lo));
+  const int k_last = std::max(k_first, sol.interval(span_hi));
+  const int n_k = k_last - k_first + 1;
+  if (n_k > ModulusWorkspace::kMaxFitIntervals || !(d_hi > d_lo)) {
+    return increment(d_pre);
+  }
+  // Fit pixels: valid, within the top contact_fit_depth_m, inside the block.
+  std::size_t n_fit = 0;
+  for (const int k : ws.fit_candidates_) {
+    const auto ks = static_cast<std::size_t>(k);
+    const double y = ws.pos_y_[ks] + d_pre;
+    const double x = ws.pos_x_[ks];
+    if (std::isfinite(strain.data[ks]) && y >= 0.0 && y <= p.contact_fit_depth_m && x >= m.x0_m &&
+        x <= m.x0_m + m.width_m) {
+      ws.fit_pixels_[n_fit++] = k;
+    }
+  }
+  if (n_fit == 0) {
+    return increment(d_pre);
+  }
+  // Axial strain of each interval's slope field (u per unit indentation)
+  // at the fit pixels, and the sums b_k = Σ g_k s, G_kl = Σ g_k g_l.
+  const std::size_t stride = ws.fit_candidates_.size();
+  double b[ModulusWorkspace::kMaxFitIntervals] = {};
+  double g[ModulusWorkspace::kMaxFitIntervals][ModulusWorkspace::kMaxFitIntervals] = {};
+  for (int k = 0; k < n_k; ++k) {
+    ws.slope_field_.noalias() = sol.unit_fields * sol.uc_slope.col(k_first + k);
+    double* gk = ws.fit_strain_.data() + static_cast<std::size_t>(k) * stride;
+    for (std::size_t i = 0; i < n_fit; ++i) {
+      const auto ks = static_cast<std::size_t>(ws.fit_pixels_[i]);
+      gk[i] = axial_model_strain(m, ws.slope_field_, ws.pos_x_[ks], ws.pos_y_[ks] + d_pre, ws.dir_x_[ks],
+                                 ws.dir_y_[ks]);
+      b[k] += gk[i] * strain.data[ks];
+    }
+    for (int l = 0; l <= k; ++l) {
+      const double* gl = ws.fit_strain_.data() + static_cast<std::size_t>(l) * stride;
+      double sum = 0.0;
+      for (std::size_t i = 0; i < n_fit; ++i) {
+        sum += gk[i] * gl[i];
+      }
+      g[k][l] = sum;
+      g[l][k] = sum;
+    }
+  }
+  // Trial d_a: the increment is Σ_k c_k g_k, c_k the signed overlap of
+  // [d_a, d_b] with interval k; score cᵀb / sqrt(cᵀGc) (the correlation up
+  // to the constant |s|).
+  double best_score = -std::numeric_limits<double>::infinity();
+  double best_d = d_pre;
+  for (int step = 0; step <= p.contact_fit_steps; ++step) {
+    const double d_a = d_lo + (d_hi - d_lo) * step / p.contact_fit_steps;
+    const double d_b = d_post_of(d_a);
+    const double lo = std::min(d_a, d_b);
+    const double hi = std::max(d_a, d_b);
+    const double sgn = d_b >= d_a ? 1.0 : -1.0;
+    double c[ModulusWorkspace::kMaxFitIntervals] = {};
+    for (int k = 0; k < n_k; ++k) {
+      const double a0 = start(k_first + k);
+      const double a1 =
+          k_first + k + 1 < n_int ? start(k_first + k + 1) : std::numeric_limits<double>::infinity();
+      c[k] = sgn * std::max(0.0, std::min(hi, a1) - std::max(lo, a0));
+    }
+    double cb = 0.0;
+    double cgc = 0.0;
+    for (int k = 0; k < n_k; ++k) {
+      cb += c[k] * b[k];
+      for (int l = 0; l < n_k; ++l) {
+        cgc += c[k] * g[k][l] * c[l];
+      }
+    }
+    if (cgc > 0.0) {
+      const double score = cb / std::sqrt(cgc);
+      if (score > best_score) {
+        best_score = score;
+        best_d = d_a;
+      }
+    }
+  }
+  return increment(best_d);
+}
 
 const char* to_string(ModulusStatus s) noexcept {
   switch (s) {
@@ -127,6 +252,14 @@ ModulusWorkspace::ModulusWorkspace(const ModulusParams& p, const ImagingGeometry
   informative_.assign(ne, 0);
   smooth_.assign(ne, 0.0);
   update_history.reserve(static_cast<std::size_t>(p.iterations));
+  for (std::size_t k = 0; k < n; ++k) {
+    if (pos_y_[k] < p.contact_fit_depth_m) {
+      fit_candidates_.push_back(static_cast<int>(k));
+    }
+  }
+  fit_pixels_.assign(fit_candidates_.size(), 0);
+  fit_strain_.assign(fit_candidates_.size() * static_cast<std::size_t>(kMaxFitIntervals), 0.0);
+  slope_field_ = Eigen::VectorXd::Zero(mesh_.dofs());
   u_pre_ = Eigen::VectorXd::Zero(mesh_.dofs());
   u_post_ = Eigen::VectorXd::Zero(mesh_.dofs());
   // First solve: sparsity pattern, symbolic factorisation, assembly map.
@@ -157,9 +290,9 @@ ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io
           ws.solution_.indentation_for_force_m(std::max(force_pre_n + force_increment_n, 0.0));
       ws.indentation_pre_m = d_pre;
       ws.indentation_post_m = d_post;
-      ws.solution_.displacement(d_pre, ws.u_pre_);
-      ws.solution_.displacement(d_post, ws.u_post_);
-      ws.u_post_ -= ws.u_pre_; // the increment between the frames
+      // The pair's increment, its contact state fitted to the near-surface
+      // strain (file comment, "Contact edge").
+      ws.contact_fit_shift_m = fit_contact_increment(p, ws, strain, d_pre, force_increment_n) - d_pre;
       // 2. Model and measured axial strain pooled per element (pixels at
       // their place in the pre frame: apex at depth d_pre).
       std::fill(ws.sum_model_.begin(), ws.sum_model_.end(), 0.0);

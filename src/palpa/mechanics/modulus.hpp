@@ -37,9 +37,11 @@
 /// Regularisation. E is not identifiable everywhere from the axial strain
 /// and the force: under the probe, laterally neighbouring columns share the
 /// same strain whatever their moduli, so the update has directions in which
-/// it does not contract, and the mismatch between two discretisations of the
-/// same contact (largest in the top ~2 cm, where the nodal contact pressure
-/// differs) accumulates along them with every iteration. Three measures
+/// it does not contract (a column stiffened there takes more of the load at
+/// the same strain), and any mismatch between model and data accumulates
+/// along them with every iteration. The largest such mismatch, the contact
+/// edge a node apart (up to ±25 % in the strain at 1 cm), is removed by the
+/// contact-state fit below; what is left (±2 % at 2 cm) still drifts. Three measures
 /// bound this: a fixed, small number of iterations (6: a stiff inclusion's
 /// contrast converges by a factor ~5 per update, the drift grows by ~2 % per
 /// update), no update in the top `surface_layer_m` (its moduli set the
@@ -47,6 +49,27 @@
 /// where the first, uniform model's strain is below `min_relative_strain` of
 /// its median (lateral to the contact). Optional 3x3 smoothing of the update
 /// factor exists (`smoothing_passes`, off: it slows the inclusions' contrast).
+///
+/// Contact edge. The pair's incremental load goes to the contact edges
+/// (the incremental pressure of a convex or flat indenter is concentrated
+/// there), and the stress it gives decays from there: under the apex,
+/// σ_yy ∝ z³/(a²+z²)² for two line loads at ±a, so d ln σ / d ln a =
+/// -4a²/(a²+z²), about -1 at 2 cm for a ≈ 12 mm. A nodal contact model knows
+/// the edge a only to one element (it jumps from node to node as the
+/// indentation grows), and any two discretisations (or the model and real
+/// tissue) put it at different places at the same force: a 2 mm difference
+/// in a is a 15-20 % error in the stress at 2 cm (the bias of the 2 cm band
+/// before this fit) and ~5 % at 6 cm. The edge is visible in the data: the
+/// near-surface strain (top `contact_fit_depth_m`) has its lobes under the
+/// edges. So the contact state of the pair is estimated from that strain:
+/// the pair's increment is the model's own increment u(d_a + Δd) - u(d_a)
+/// (Δd from ΔF at d_a: the force still fixes the amplitude) for the pre
+/// indentation d_a, within `contact_search_events` node-entry events of the
+/// F_pre one, whose near-surface axial strain has the largest normalised
+/// correlation with the measured one (a shape fit, scale-free). A d_a whose
+/// increment straddles a node-entry event mixes the two contact sets, so
+/// the effective edge moves continuously between nodes. F_pre then fixes
+/// only the pixels' positions (the apex depth d_pre).
 ///
 /// Boundary conditions assumed (the forward model): a tissue block of known
 /// extent around the probe (`domain_*`: by default the paper phantom's
@@ -114,6 +137,15 @@ struct ModulusParams {
   /// error there would rescale the whole map. m.
   double surface_layer_m = 0.008;
   int smoothing_passes = 0; ///< 3x3 data-weighted means of the log update factor per iteration
+  /// Contact-state fit (see "Contact edge" above): the near-surface layer,
+  /// depth below the undeformed surface, whose strain shape picks the
+  /// model's contact state for the pair. m; 0 disables the fit (the contact
+  /// state then follows F_pre alone).
+  double contact_fit_depth_m = 0.012;
+  /// Contact intervals (node-entry events) searched either side of the one
+  /// F_pre gives: 2 = one node pair either side for a symmetric contact.
+  int contact_search_events = 2;
+  int contact_fit_steps = 48; ///< trial pre-indentations across that window
 };
 
 /// Result status of reconstruct(); ok is the only one with a valid map.
@@ -152,11 +184,14 @@ public:
   std::vector<double> update_history;  ///< per iteration: median |log factor| of the updated elements
   double indentation_pre_m = 0.0;      ///< model indentation at F_pre (last iteration)
   double indentation_post_m = 0.0;     ///< model indentation at F_pre + ΔF
+  double contact_fit_shift_m = 0.0;    ///< d_a - d_pre of the contact-state fit (last iteration)
   int updated_elements = 0;            ///< elements with enough measured strain
 
 private:
   friend ModulusStatus reconstruct(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                    double) noexcept;
+  friend double fit_contact_increment(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
+                                      double) noexcept;
   Mesh mesh_{};
   int lines_ = 0;
   int samples_ = 0;
@@ -170,6 +205,12 @@ private:
   std::vector<double> sum_model_, sum_meas_, scratch_, log_factor_, smooth_;
   std::vector<int> count_;
   std::vector<char> informative_;
+  // Contact-state fit: candidate pixels (shallow enough), per interval the
+  // axial strain of its slope field at the fit pixels, and their Gram sums.
+  std::vector<int> fit_candidates_, fit_pixels_;
+  std::vector<double> fit_strain_; // interval-major: kMaxFitIntervals x fit_candidates_.size()
+  Eigen::VectorXd slope_field_;
+  static constexpr int kMaxFitIntervals = 16;
 };
 
 /// Reconstructs E from the axial strain map `strain` (compression positive,
