@@ -1,5 +1,6 @@
 #include "palpa/mechanics/fem.hpp"
 
+#include <Eigen/LU>
 #include <Eigen/SparseCholesky>
 
 #include <algorithm>
@@ -205,6 +206,36 @@ ElementAt element_at(const Mesh& m, const Eigen::VectorXd& u, double x, double y
 Eigen::Vector3d strain_at(const Mesh& m, const Eigen::VectorXd& u, double x, double y) noexcept {
   const ElementAt e = element_at(m, u, x, y);
   return b_matrix(m.hx(), m.hy(), e.xi, e.eta) * e.ue;
+}
+
+Eigen::Matrix2d displacement_gradient_at(const Mesh& m, const Eigen::VectorXd& u, double x,
+                                         double y) noexcept {
+  const ElementAt e = element_at(m, u, x, y);
+  Eigen::Matrix2d g = Eigen::Matrix2d::Zero();
+  for (Eigen::Index a = 0; a < 4; ++a) {
+    // ∂N_a/∂x, ∂N_a/∂y of the rectangle (as in b_matrix).
+    const double dndx = 0.25 * node_xi[a] * (1.0 + node_eta[a] * e.eta) * 2.0 / m.hx();
+    const double dndy = 0.25 * node_eta[a] * (1.0 + node_xi[a] * e.xi) * 2.0 / m.hy();
+    g(0, 0) += dndx * e.ue[2 * a];
+    g(0, 1) += dndy * e.ue[2 * a];
+    g(1, 0) += dndx * e.ue[2 * a + 1];
+    g(1, 1) += dndy * e.ue[2 * a + 1];
+  }
+  return g;
+}
+
+MaterialPoint material_point(const Mesh& m, const Eigen::VectorXd& u, double x, double y,
+                             int iterations) noexcept {
+  MaterialPoint mp;
+  const Eigen::Vector2d spatial(x, y);
+  mp.x_ref = spatial;
+  for (int k = 0; k < iterations; ++k) {
+    mp.x_ref = spatial - displacement_at(m, u, mp.x_ref.x(), mp.x_ref.y()); // X = x - u(X)
+  }
+  const Eigen::Matrix2d f =
+      Eigen::Matrix2d::Identity() + displacement_gradient_at(m, u, mp.x_ref.x(), mp.x_ref.y());
+  mp.f_inv = f.inverse();
+  return mp;
 }
 
 Eigen::Vector2d displacement_at(const Mesh& m, const Eigen::VectorXd& u, double x, double y) noexcept {

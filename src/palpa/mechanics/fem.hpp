@@ -91,6 +91,26 @@ struct DirichletSolution {
 [[nodiscard]] Eigen::Vector3d strain_at(const Mesh& mesh, const Eigen::VectorXd& u, double x_m,
                                         double y_m) noexcept;
 
+/// Displacement gradient ∂u_i/∂x_j (row i = ux, uy; column j = x, y) at
+/// (x, y) of the bilinear interpolation (clamped like strain_at). Real-time
+/// safe.
+[[nodiscard]] Eigen::Matrix2d displacement_gradient_at(const Mesh& mesh, const Eigen::VectorXd& u, double x_m,
+                                                       double y_m) noexcept;
+
+/// A point of the deformed configuration traced back to the reference one.
+struct MaterialPoint {
+  Eigen::Vector2d x_ref{0.0, 0.0};                     ///< X: X + u(X) = the spatial point, m
+  Eigen::Matrix2d f_inv = Eigen::Matrix2d::Identity(); ///< F⁻¹ at X, F = I + ∇u(X)
+};
+
+/// The material point now at the spatial point (x, y) of the configuration
+/// deformed by `u` (X + u(X) = x by fixed-point iteration, `iterations`
+/// steps, a contraction while |∇u| < 1) and the inverse deformation gradient
+/// there, which turns a material gradient of an increment into the spatial
+/// one: ∇ₓδu = ∇_X δu F⁻¹. Real-time safe.
+[[nodiscard]] MaterialPoint material_point(const Mesh& mesh, const Eigen::VectorXd& u, double x_m, double y_m,
+                                           int iterations = 4) noexcept;
+
 /// Displacement (ux, uy) at (x, y) by bilinear interpolation. Real-time safe.
 [[nodiscard]] Eigen::Vector2d displacement_at(const Mesh& mesh, const Eigen::VectorXd& u, double x_m,
                                               double y_m) noexcept;

@@ -71,15 +71,46 @@ double median_of(std::vector<double>& v, std::size_t n) noexcept {
   return *mid;
 }
 
-// Model axial strain (compression positive, −nᵀ ε n) of the field u at
-// pixel k placed at depth y.
-double axial_model_strain(const Mesh& m, const Eigen::VectorXd& u, double x, double y, double nx,
-                          double ny) noexcept {
-  const Eigen::Vector3d eps = strain_at(m, u, x, y);
-  return -(nx * nx * eps[0] + ny * ny * eps[1] + nx * ny * eps[2]);
+// Model axial strain (compression positive) of the increment du at pixel k
+// of ws: -nᵀ ∇_X du F⁻¹ n at its material point (file comment,
+// "Configuration").
+double pixel_model_strain(const Mesh& m, const Eigen::VectorXd& du, double x_ref, double y_ref,
+                          const double* f_inv, double nx, double ny) noexcept {
+  const Eigen::Matrix2d g =
+      displacement_gradient_at(m, du, x_ref, y_ref) * Eigen::Map<const Eigen::Matrix2d>(f_inv);
+  return -(nx * nx * g(0, 0) + ny * ny * g(1, 1) + nx * ny * (g(0, 1) + g(1, 0)));
 }
 
 } // namespace
+
+// Material point and F⁻¹ of every pixel with a valid strain (NaN y when
+// the strain is invalid or the point is outside the tissue: in the gap
+// between the probe face and the surface, or beyond the block).
+void trace_pixels(const ModulusParams& p, ModulusWorkspace& ws, const io::FloatMap& strain,
+                  double d_pre) noexcept {
+  const Mesh& m = ws.mesh_;
+  for (std::size_t k = 0; k < strain.size(); ++k) {
+    const double x = ws.pos_x_[k];
+    const double y = ws.pos_y_[k] + d_pre; // spatial, probe apex at d_pre
+    ws.ref_y_[k] = nan_d;
+    if (!std::isfinite(strain.data[k]) || y < 0.0 || y > m.depth_m || x < m.x0_m || x > m.x0_m + m.width_m) {
+      continue;
+    }
+    MaterialPoint mp;
+    if (p.deformed_configuration) {
+      mp = material_point(m, ws.u_geom_, x, y);
+    } else {
+      mp.x_ref = {x, y};
+    }
+    if (mp.x_ref.y() < 0.0 || mp.x_ref.y() > m.depth_m || mp.x_ref.x() < m.x0_m ||
+        mp.x_ref.x() > m.x0_m + m.width_m) {
+      continue;
+    }
+    ws.ref_x_[k] = mp.x_ref.x();
+    ws.ref_y_[k] = mp.x_ref.y();
+    Eigen::Map<Eigen::Matrix2d>(&ws.f_inv_[4 * k]) = mp.f_inv;
+  }
+}
 
 // The contact-state fit of the file comment ("Contact edge"): leaves the
 // pair's model increment u(d_b) - u(d_a) in ws.u_post_ and returns d_a.
@@ -121,10 +152,7 @@ double fit_contact_increment(const ModulusParams& p, ModulusWorkspace& ws, const
   std::size_t n_fit = 0;
   for (const int k : ws.fit_candidates_) {
     const auto ks = static_cast<std::size_t>(k);
-    const double y = ws.pos_y_[ks] + d_pre;
-    const double x = ws.pos_x_[ks];
-    if (std::isfinite(strain.data[ks]) && y >= 0.0 && y <= p.contact_fit_depth_m && x >= m.x0_m &&
-        x <= m.x0_m + m.width_m) {
+    if (std::isfinite(ws.ref_y_[ks]) && ws.pos_y_[ks] + d_pre <= p.contact_fit_depth_m) {
       ws.fit_pixels_[n_fit++] = k;
     }
   }
@@ -141,8 +169,8 @@ double fit_contact_increment(const ModulusParams& p, ModulusWorkspace& ws, const
     double* gk = ws.fit_strain_.data() + static_cast<std::size_t>(k) * stride;
     for (std::size_t i = 0; i < n_fit; ++i) {
       const auto ks = static_cast<std::size_t>(ws.fit_pixels_[i]);
-      gk[i] = axial_model_strain(m, ws.slope_field_, ws.pos_x_[ks], ws.pos_y_[ks] + d_pre, ws.dir_x_[ks],
-                                 ws.dir_y_[ks]);
+      gk[i] = pixel_model_strain(m, ws.slope_field_, ws.ref_x_[ks], ws.ref_y_[ks], &ws.f_inv_[4 * ks],
+                                 ws.dir_x_[ks], ws.dir_y_[ks]);
       b[k] += gk[i] * strain.data[ks];
     }
     for (int l = 0; l <= k; ++l) {
@@ -227,6 +255,9 @@ ModulusWorkspace::ModulusWorkspace(const ModulusParams& p, const ImagingGeometry
   pos_x_.resize(n);
   pos_y_.resize(n);
   pixel_element_.assign(n, -1);
+  ref_x_.assign(n, 0.0);
+  ref_y_.assign(n, 0.0);
+  f_inv_.assign(4 * n, 0.0);
   const double r0 = g.probe.transducer_radius_m;
   const double mid = 0.5 * (g.rf_lines - 1);
   for (int i = 0; i < lines; ++i) {
@@ -260,6 +291,7 @@ ModulusWorkspace::ModulusWorkspace(const ModulusParams& p, const ImagingGeometry
   fit_pixels_.assign(fit_candidates_.size(), 0);
   fit_strain_.assign(fit_candidates_.size() * static_cast<std::size_t>(kMaxFitIntervals), 0.0);
   slope_field_ = Eigen::VectorXd::Zero(mesh_.dofs());
+  u_geom_ = Eigen::VectorXd::Zero(mesh_.dofs());
   u_pre_ = Eigen::VectorXd::Zero(mesh_.dofs());
   u_post_ = Eigen::VectorXd::Zero(mesh_.dofs());
   // First solve: sparsity pattern, symbolic factorisation, assembly map.
@@ -290,6 +322,10 @@ ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io
           ws.solution_.indentation_for_force_m(std::max(force_pre_n + force_increment_n, 0.0));
       ws.indentation_pre_m = d_pre;
       ws.indentation_post_m = d_post;
+      // Every valid pixel traced back to its material point through the
+      // model's pre-deformation (file comment, "Configuration").
+      ws.solution_.displacement(d_pre, ws.u_geom_);
+      trace_pixels(p, ws, strain, d_pre);
       // The pair's increment, its contact state fitted to the near-surface
       // strain (file comment, "Contact edge").
       ws.contact_fit_shift_m = fit_contact_increment(p, ws, strain, d_pre, force_increment_n) - d_pre;
@@ -299,25 +335,21 @@ ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io
       std::fill(ws.sum_meas_.begin(), ws.sum_meas_.end(), 0.0);
       std::fill(ws.count_.begin(), ws.count_.end(), 0);
       for (std::size_t k = 0; k < strain.size(); ++k) {
-        const double meas = strain.data[k];
-        const double x = ws.pos_x_[k];
-        const double y = ws.pos_y_[k] + d_pre;
         ws.pixel_element_[k] = -1;
-        if (!std::isfinite(meas) || y < 0.0 || y > m.depth_m || x < m.x0_m || x > m.x0_m + m.width_m) {
+        const double xr = ws.ref_x_[k];
+        const double yr = ws.ref_y_[k];
+        if (!std::isfinite(yr)) {
           continue;
         }
-        const int ex = std::clamp(static_cast<int>((x - m.x0_m) / m.hx()), 0, m.nx - 1);
-        const int ey = std::clamp(static_cast<int>(y / m.hy()), 0, m.ny - 1);
+        const int ex = std::clamp(static_cast<int>((xr - m.x0_m) / m.hx()), 0, m.nx - 1);
+        const int ey = std::clamp(static_cast<int>(yr / m.hy()), 0, m.ny - 1);
         const int e = ey * m.nx + ex;
         ws.pixel_element_[k] = e;
-        const Eigen::Vector3d eps = strain_at(m, ws.u_post_, x, y);
-        const double nx = ws.dir_x_[k];
-        const double ny = ws.dir_y_[k];
-        // Axial strain, compression positive: −nᵀ ε n.
-        const double model = -(nx * nx * eps[0] + ny * ny * eps[1] + nx * ny * eps[2]);
+        const double model =
+            pixel_model_strain(m, ws.u_post_, xr, yr, &ws.f_inv_[4 * k], ws.dir_x_[k], ws.dir_y_[k]);
         const auto es = static_cast<std::size_t>(e);
         ws.sum_model_[es] += model;
-        ws.sum_meas_[es] += meas;
+        ws.sum_meas_[es] += strain.data[k];
         ++ws.count_[es];
       }
       // 3. Which elements carry information, decided once on the first,

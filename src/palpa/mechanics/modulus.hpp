@@ -71,6 +71,19 @@
 /// the effective edge moves continuously between nodes. F_pre then fixes
 /// only the pixels' positions (the apex depth d_pre).
 ///
+/// Configuration. The FEM is linear (small strain, reference configuration)
+/// but the image is of the tissue as it is at the pre frame, already
+/// indented by d_pre (4-7 mm: up to ~10 % compression under the probe). A
+/// pixel at spatial x holds the material point X with X + u_pre(X) = x
+/// (shallower than x under the probe), and the elastography measures the
+/// increment's gradient per current length, ∇ₓδu = ∇_X δu F⁻¹, F = I + ∇u_pre.
+/// Both are applied to the model (fem.hpp material_point): each pixel is
+/// traced back through the model's u(d_pre), its element is that of X, and
+/// the model strain is -nᵀ ∇_X δu F⁻¹ n. Measured on the phantoms of
+/// tests/mechanics (RF synthesis + estimator against the FEM): the strain at
+/// 2-4 cm is 9-14 % above the reference-configuration strain at the pixel and
+/// within 3 % of the spatial one.
+///
 /// Boundary conditions assumed (the forward model): a tissue block of known
 /// extent around the probe (`domain_*`: by default the paper phantom's
 /// 140 x 100 mm section centred under the apex), its base fixed (the phantom
@@ -146,6 +159,12 @@ struct ModulusParams {
   /// F_pre gives: 2 = one node pair either side for a symmetric contact.
   int contact_search_events = 2;
   int contact_fit_steps = 48; ///< trial pre-indentations across that window
+  /// The strain map is of the deformed tissue, as imaged (see
+  /// "Configuration" above): pixels are traced back to their material points
+  /// through the model's pre-deformation and the model's strain is taken per
+  /// current length. false: pixels are material points and the strain is per
+  /// reference length (the convention of sim::axial_strain_map's truth maps).
+  bool deformed_configuration = true;
 };
 
 /// Result status of reconstruct(); ok is the only one with a valid map.
@@ -190,6 +209,7 @@ public:
 private:
   friend ModulusStatus reconstruct(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                    double) noexcept;
+  friend void trace_pixels(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double) noexcept;
   friend double fit_contact_increment(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                       double) noexcept;
   Mesh mesh_{};
@@ -198,6 +218,10 @@ private:
   // Per strain pixel: radial direction of its line (lateral, depth) and its
   // position with the apex at the origin of the undeformed surface.
   std::vector<double> dir_x_, dir_y_, pos_x_, pos_y_;
+  // Per strain pixel, this iteration: its material point (NaN y: no valid
+  // strain, or outside the tissue) and F⁻¹ there (4 per pixel, column-major).
+  std::vector<double> ref_x_, ref_y_, f_inv_;
+  Eigen::VectorXd u_geom_; // the model's u(d_pre): the pre-deformation
   ContactSolver solver_;
   ContactSolution solution_;
   Eigen::VectorXd u_pre_, u_post_;
