@@ -1,8 +1,8 @@
 // Modulus reconstruction (issue 15) on simulated phantoms with known moduli.
 // The data come from the simulator (sim::ContactSolver on the phantom's
 // section, 2.5 mm Q4 mesh aligned to the block, moduli averaged from 3x3
-// sub-samples per element, the true axial strain projected on the scan
-// lines); the reconstruction runs on its own 2.6 mm mesh whose nodes do not
+// sub-samples per element, its axial strain as imaged in the deformed tissue,
+// modulus_cases.hpp imaged_strain_map); the reconstruction runs on its own 2.6 mm mesh whose nodes do not
 // coincide with the simulator's (no inverse crime: another discretisation of
 // the geometry and of the moduli). Bars: background within 10 % of its
 // true modulus (also in bands at 2 cm and 6 cm depth), each inclusion's

@@ -83,6 +83,39 @@ double pixel_model_strain(const Mesh& m, const Eigen::VectorXd& du, double x_ref
 
 } // namespace
 
+// Median pooling: sum_meas_[e] and sum_model_[e] become count × the median
+// of the element's pixels (a counting sort of the pixels by element).
+void pool_medians(ModulusWorkspace& ws, const io::FloatMap& strain) noexcept {
+  const std::size_t ne = ws.count_.size();
+  ws.group_start_[0] = 0;
+  for (std::size_t e = 0; e < ne; ++e) {
+    ws.group_start_[e + 1] = ws.group_start_[e] + ws.count_[e];
+  }
+  std::copy(ws.group_start_.begin(), ws.group_start_.end() - 1, ws.pixel_element_cursor_.begin());
+  for (std::size_t k = 0; k < strain.size(); ++k) {
+    const int e = ws.pixel_element_[k];
+    if (e >= 0) {
+      const auto at = static_cast<std::size_t>(ws.pixel_element_cursor_[static_cast<std::size_t>(e)]++);
+      ws.group_meas_[at] = strain.data[k];
+      ws.group_model_[at] = ws.pixel_model_[k];
+    }
+  }
+  const auto median_in = [](std::vector<double>& v, int b, int n) {
+    const auto first = v.begin() + b;
+    const auto mid = first + n / 2;
+    std::nth_element(first, mid, first + n);
+    return *mid;
+  };
+  for (std::size_t e = 0; e < ne; ++e) {
+    const int n = ws.count_[e];
+    if (n > 0) {
+      const int b = ws.group_start_[e];
+      ws.sum_meas_[e] = n * median_in(ws.group_meas_, b, n);
+      ws.sum_model_[e] = n * median_in(ws.group_model_, b, n);
+    }
+  }
+}
+
 // Material point and F⁻¹ of every pixel with a valid strain (NaN y when
 // the strain is invalid or the point is outside the tissue: in the gap
 // between the probe face and the surface, or beyond the block).
@@ -292,6 +325,11 @@ ModulusWorkspace::ModulusWorkspace(const ModulusParams& p, const ImagingGeometry
   fit_strain_.assign(fit_candidates_.size() * static_cast<std::size_t>(kMaxFitIntervals), 0.0);
   slope_field_ = Eigen::VectorXd::Zero(mesh_.dofs());
   u_geom_ = Eigen::VectorXd::Zero(mesh_.dofs());
+  pixel_model_.assign(n, 0.0);
+  group_meas_.assign(n, 0.0);
+  group_model_.assign(n, 0.0);
+  group_start_.assign(ne + 1, 0);
+  pixel_element_cursor_.assign(ne, 0);
   u_pre_ = Eigen::VectorXd::Zero(mesh_.dofs());
   u_post_ = Eigen::VectorXd::Zero(mesh_.dofs());
   // First solve: sparsity pattern, symbolic factorisation, assembly map.
@@ -351,6 +389,10 @@ ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io
         ws.sum_model_[es] += model;
         ws.sum_meas_[es] += strain.data[k];
         ++ws.count_[es];
+        ws.pixel_model_[k] = model;
+      }
+      if (p.median_pooling) {
+        pool_medians(ws, strain);
       }
       // 3. Which elements carry information, decided once on the first,
       // uniform model: enough pixels, deeper than the surface layer, and a

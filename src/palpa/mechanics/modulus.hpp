@@ -41,14 +41,20 @@
 /// the same strain), and any mismatch between model and data accumulates
 /// along them with every iteration. The largest such mismatch, the contact
 /// edge a node apart (up to ±25 % in the strain at 1 cm), is removed by the
-/// contact-state fit below; what is left (±2 % at 2 cm) still drifts. Three measures
-/// bound this: a fixed, small number of iterations (6: a stiff inclusion's
-/// contrast converges by a factor ~5 per update, the drift grows by ~2 % per
-/// update), no update in the top `surface_layer_m` (its moduli set the
-/// force-indentation relation, hence the scale of the whole map) and none
-/// where the first, uniform model's strain is below `min_relative_strain` of
-/// its median (lateral to the contact). Optional 3x3 smoothing of the update
-/// factor exists (`smoothing_passes`, off: it slows the inclusions' contrast).
+/// contact-state fit below; what is left (±2 % at 2 cm) still drifts, and
+/// so does the noise of an estimated strain (RF strain: element values from
+/// 4 to 900 kPa around the paper phantom's 200 kPa inclusion at 7 cm after 7
+/// unregularised updates).
+/// Four measures bound this: a fixed, small number of iterations (7, the
+/// first a uniform scale fit); a low-pass on the update, `smoothing_passes`
+/// (2) data-weighted 3x3 means of the log factor per iteration, so the
+/// update carries no detail finer than ~2 elements (5 mm), which the strain
+/// estimate does not resolve either (2 mm window + 3 mm kernel, 1.5 mm beam);
+/// per-element medians of the pixels' strain (`median_pooling`, the
+/// estimator's outliers); no update in the top `surface_layer_m` (its
+/// moduli set the force-indentation relation, hence the scale of the whole
+/// map) and none where the first, uniform model's strain is below
+/// `min_relative_strain` of its median (lateral to the contact).
 ///
 /// Contact edge. The pair's incremental load goes to the contact edges
 /// (the incremental pressure of a convex or flat indenter is concentrated
@@ -149,7 +155,10 @@ struct ModulusParams {
   /// there, and the force-indentation relation is governed by them, so an
   /// error there would rescale the whole map. m.
   double surface_layer_m = 0.008;
-  int smoothing_passes = 0; ///< 3x3 data-weighted means of the log update factor per iteration
+  /// 3x3 data-weighted means of the log update factor per iteration (see
+  /// "Regularisation": the update carries no detail finer than the strain
+  /// estimate resolves, ~5 mm).
+  int smoothing_passes = 2;
   /// Contact-state fit (see "Contact edge" above): the near-surface layer,
   /// depth below the undeformed surface, whose strain shape picks the
   /// model's contact state for the pair. m; 0 disables the fit (the contact
@@ -165,6 +174,11 @@ struct ModulusParams {
   /// current length. false: pixels are material points and the strain is per
   /// reference length (the convention of sim::axial_strain_map's truth maps).
   bool deformed_configuration = true;
+  /// Per element, the median of its pixels' strain (measured, and the
+  /// model's over the same pixels) instead of the mean: the estimator's
+  /// errors are heavy-tailed (peak hopping, decorrelation), and one outlier
+  /// moves an element's mean by more than an inclusion's contrast.
+  bool median_pooling = true;
 };
 
 /// Result status of reconstruct(); ok is the only one with a valid map.
@@ -209,6 +223,7 @@ public:
 private:
   friend ModulusStatus reconstruct(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                    double) noexcept;
+  friend void pool_medians(ModulusWorkspace&, const io::FloatMap&) noexcept;
   friend void trace_pixels(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double) noexcept;
   friend double fit_contact_increment(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                       double) noexcept;
@@ -222,6 +237,9 @@ private:
   // strain, or outside the tissue) and F⁻¹ there (4 per pixel, column-major).
   std::vector<double> ref_x_, ref_y_, f_inv_;
   Eigen::VectorXd u_geom_; // the model's u(d_pre): the pre-deformation
+  // Median pooling: per-pixel model strain, pixels grouped by element.
+  std::vector<double> pixel_model_, group_meas_, group_model_;
+  std::vector<int> group_start_, pixel_element_cursor_;
   ContactSolver solver_;
   ContactSolution solution_;
   Eigen::VectorXd u_pre_, u_post_;
