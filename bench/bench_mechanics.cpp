@@ -1,7 +1,8 @@
 // Benchmarks of the mechanics layer (issue 15): one modulus reconstruction
 // on the default imaging plane (scenarios/paper.yaml: 128 lines x 5120
 // samples, strain every 16 samples, 140 x 100 mm block, 2.6 mm inversion
-// mesh, 7 forward solves), and one forward contact solve of that mesh.
+// mesh, 7 forward solves; /1 the defaults, /0 without the steps besides the
+// forward solves), and one forward contact solve of that mesh.
 // maps_per_cpu_s is per CPU second of this thread (on a shared machine the
 // wall time is longer; the real time of the run is the wall figure).
 // Run: build/bench/bench_mechanics --benchmark_repetitions=5
@@ -41,11 +42,20 @@ io::FloatMap paper_strain(const io::ProbeGeometry& g) {
   return m;
 }
 
+// Arg 1: the defaults. Arg 0: without the steps that are not forward solves
+// (contact-state fit, deformed configuration, median pooling, smoothing),
+// the cost of those steps by difference in the same run.
 void BM_ModulusReconstructionPaperPlane(benchmark::State& state) {
   io::ProbeGeometry g;
   g.axial_resolution_m = 1540.0 / (2.0 * 40e6);
   const io::FloatMap strain = paper_strain(g);
-  const ModulusParams p;
+  ModulusParams p;
+  if (state.range(0) == 0) {
+    p.contact_fit_depth_m = 0.0;
+    p.deformed_configuration = false;
+    p.median_pooling = false;
+    p.smoothing_passes = 0;
+  }
   ModulusWorkspace ws(p, {g, kLines}, strain);
   for (auto _ : state) {
     const ModulusStatus s = reconstruct(p, ws, strain, 5.0, 0.15);
@@ -60,7 +70,7 @@ void BM_ModulusReconstructionPaperPlane(benchmark::State& state) {
   state.counters["iterations"] = p.iterations;
   state.counters["maps_per_cpu_s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_ModulusReconstructionPaperPlane)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ModulusReconstructionPaperPlane)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
 
 // One forward solve of the inversion mesh (refill, refactorise, condense,
 // contact events): the unit of the reconstruction's cost.

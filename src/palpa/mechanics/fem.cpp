@@ -226,9 +226,14 @@ Eigen::Matrix2d displacement_gradient_at(const Mesh& m, const Eigen::VectorXd& u
 
 MaterialPoint material_point(const Mesh& m, const Eigen::VectorXd& u, double x, double y,
                              int iterations) noexcept {
+  return material_point(m, u, x, y, Eigen::Vector2d(x, y), iterations);
+}
+
+MaterialPoint material_point(const Mesh& m, const Eigen::VectorXd& u, double x, double y,
+                             const Eigen::Vector2d& start, int iterations) noexcept {
   MaterialPoint mp;
   const Eigen::Vector2d spatial(x, y);
-  mp.x_ref = spatial;
+  mp.x_ref = start;
   for (int k = 0; k < iterations; ++k) {
     mp.x_ref = spatial - displacement_at(m, u, mp.x_ref.x(), mp.x_ref.y()); // X = x - u(X)
   }

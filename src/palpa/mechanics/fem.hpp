@@ -110,6 +110,10 @@ struct MaterialPoint {
 /// one: ∇ₓδu = ∇_X δu F⁻¹. Real-time safe.
 [[nodiscard]] MaterialPoint material_point(const Mesh& mesh, const Eigen::VectorXd& u, double x_m, double y_m,
                                            int iterations = 4) noexcept;
+/// The same from the initial guess `start` of X (e.g. the material point of
+/// a nearby deformation).
+[[nodiscard]] MaterialPoint material_point(const Mesh& mesh, const Eigen::VectorXd& u, double x_m, double y_m,
+                                           const Eigen::Vector2d& start, int iterations) noexcept;
 
 /// Displacement (ux, uy) at (x, y) by bilinear interpolation. Real-time safe.
 [[nodiscard]] Eigen::Vector2d displacement_at(const Mesh& mesh, const Eigen::VectorXd& u, double x_m,

@@ -119,19 +119,24 @@ void pool_medians(ModulusWorkspace& ws, const io::FloatMap& strain) noexcept {
 // Material point and F⁻¹ of every pixel with a valid strain (NaN y when
 // the strain is invalid or the point is outside the tissue: in the gap
 // between the probe face and the surface, or beyond the block).
-void trace_pixels(const ModulusParams& p, ModulusWorkspace& ws, const io::FloatMap& strain,
-                  double d_pre) noexcept {
+void trace_pixels(const ModulusParams& p, ModulusWorkspace& ws, const io::FloatMap& strain, double d_pre,
+                  bool warm) noexcept {
   const Mesh& m = ws.mesh_;
   for (std::size_t k = 0; k < strain.size(); ++k) {
     const double x = ws.pos_x_[k];
     const double y = ws.pos_y_[k] + d_pre; // spatial, probe apex at d_pre
+    // Warm start: the previous iteration's material point (its u differs by
+    // the last update only; the fixed point contracts by |∇u| ~ 0.1 a step).
+    const bool from_last = warm && std::isfinite(ws.ref_y_[k]);
+    const Eigen::Vector2d start =
+        from_last ? Eigen::Vector2d(ws.ref_x_[k], ws.ref_y_[k]) : Eigen::Vector2d(x, y);
     ws.ref_y_[k] = nan_d;
     if (!std::isfinite(strain.data[k]) || y < 0.0 || y > m.depth_m || x < m.x0_m || x > m.x0_m + m.width_m) {
       continue;
     }
     MaterialPoint mp;
     if (p.deformed_configuration) {
-      mp = material_point(m, ws.u_geom_, x, y);
+      mp = material_point(m, ws.u_geom_, x, y, start, from_last ? 2 : 4);
     } else {
       mp.x_ref = {x, y};
     }
@@ -363,7 +368,7 @@ ModulusStatus reconstruct(const ModulusParams& p, ModulusWorkspace& ws, const io
       // Every valid pixel traced back to its material point through the
       // model's pre-deformation (file comment, "Configuration").
       ws.solution_.displacement(d_pre, ws.u_geom_);
-      trace_pixels(p, ws, strain, d_pre);
+      trace_pixels(p, ws, strain, d_pre, it > 0);
       // The pair's increment, its contact state fitted to the near-surface
       // strain (file comment, "Contact edge").
       ws.contact_fit_shift_m = fit_contact_increment(p, ws, strain, d_pre, force_increment_n) - d_pre;

@@ -224,7 +224,8 @@ private:
   friend ModulusStatus reconstruct(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                    double) noexcept;
   friend void pool_medians(ModulusWorkspace&, const io::FloatMap&) noexcept;
-  friend void trace_pixels(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double) noexcept;
+  friend void trace_pixels(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
+                           bool) noexcept;
   friend double fit_contact_increment(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                       double) noexcept;
   Mesh mesh_{};
