@@ -93,6 +93,10 @@ nlohmann::json reconstruct_one(const Options& o, const io::FloatMap& strain, int
                                double force_increment_N, const std::string& what, const fs::path& out) {
   // The indenter is the transducer of the frames: its arc and aperture.
   mechanics::ModulusParams params = o.params;
+  // The simulator's true strain maps (--truth-strain) are in the reference
+  // configuration (sim::axial_strain_map); estimated strain is of the
+  // deformed tissue (modulus.hpp "Configuration").
+  params.deformed_configuration = !o.truth_strain;
   params.probe.radius_m = strain.geometry.transducer_radius_m;
   params.probe.half_aperture_rad = 0.5 * (rf_lines - 1) * strain.geometry.scan_line_pitch;
   const auto t0 = Clock::now();
