@@ -37,16 +37,58 @@
 /// Regularisation. E is not identifiable everywhere from the axial strain
 /// and the force: under the probe, laterally neighbouring columns share the
 /// same strain whatever their moduli, so the update has directions in which
-/// it does not contract, and the mismatch between two discretisations of the
-/// same contact (largest in the top ~2 cm, where the nodal contact pressure
-/// differs) accumulates along them with every iteration. Three measures
-/// bound this: a fixed, small number of iterations (6: a stiff inclusion's
-/// contrast converges by a factor ~5 per update, the drift grows by ~2 % per
-/// update), no update in the top `surface_layer_m` (its moduli set the
-/// force-indentation relation, hence the scale of the whole map) and none
-/// where the first, uniform model's strain is below `min_relative_strain` of
-/// its median (lateral to the contact). Optional 3x3 smoothing of the update
-/// factor exists (`smoothing_passes`, off: it slows the inclusions' contrast).
+/// it does not contract (a column stiffened there takes more of the load at
+/// the same strain), and any mismatch between model and data accumulates
+/// along them with every iteration. The largest such mismatch, the contact
+/// edge a node apart (up to ±25 % in the strain at 1 cm), is removed by the
+/// contact-state fit below; what is left (±2 % at 2 cm) still drifts, and
+/// so does the noise of an estimated strain (RF strain: element values from
+/// 4 to 900 kPa around the paper phantom's 200 kPa inclusion at 7 cm after 7
+/// unregularised updates).
+/// Four measures bound this: a fixed, small number of iterations (7, the
+/// first a uniform scale fit); a low-pass on the update, `smoothing_passes`
+/// (2) data-weighted 3x3 means of the log factor per iteration, so the
+/// update carries no detail finer than ~2 elements (5 mm), which the strain
+/// estimate does not resolve either (2 mm window + 3 mm kernel, 1.5 mm beam);
+/// per-element medians of the pixels' strain (`median_pooling`, the
+/// estimator's outliers); no update in the top `surface_layer_m` (its
+/// moduli set the force-indentation relation, hence the scale of the whole
+/// map) and none where the first, uniform model's strain is below
+/// `min_relative_strain` of its median (lateral to the contact).
+///
+/// Contact edge. The pair's incremental load goes to the contact edges
+/// (the incremental pressure of a convex or flat indenter is concentrated
+/// there), and the stress it gives decays from there: under the apex,
+/// σ_yy ∝ z³/(a²+z²)² for two line loads at ±a, so d ln σ / d ln a =
+/// -4a²/(a²+z²), about -1 at 2 cm for a ≈ 12 mm. A nodal contact model knows
+/// the edge a only to one element (it jumps from node to node as the
+/// indentation grows), and any two discretisations (or the model and real
+/// tissue) put it at different places at the same force: a 2 mm difference
+/// in a is a 15-20 % error in the stress at 2 cm (the bias of the 2 cm band
+/// before this fit) and ~5 % at 6 cm. The edge is visible in the data: the
+/// near-surface strain (top `contact_fit_depth_m`) has its lobes under the
+/// edges. So the contact state of the pair is estimated from that strain:
+/// the pair's increment is the model's own increment u(d_a + Δd) - u(d_a)
+/// (Δd from ΔF at d_a: the force still fixes the amplitude) for the pre
+/// indentation d_a, within `contact_search_events` node-entry events of the
+/// F_pre one, whose near-surface axial strain has the largest normalised
+/// correlation with the measured one (a shape fit, scale-free). A d_a whose
+/// increment straddles a node-entry event mixes the two contact sets, so
+/// the effective edge moves continuously between nodes. F_pre then fixes
+/// only the pixels' positions (the apex depth d_pre).
+///
+/// Configuration. The FEM is linear (small strain, reference configuration)
+/// but the image is of the tissue as it is at the pre frame, already
+/// indented by d_pre (4-7 mm: up to ~10 % compression under the probe). A
+/// pixel at spatial x holds the material point X with X + u_pre(X) = x
+/// (shallower than x under the probe), and the elastography measures the
+/// increment's gradient per current length, ∇ₓδu = ∇_X δu F⁻¹, F = I + ∇u_pre.
+/// Both are applied to the model (fem.hpp material_point): each pixel is
+/// traced back through the model's u(d_pre), its element is that of X, and
+/// the model strain is -nᵀ ∇_X δu F⁻¹ n. Measured on the phantoms of
+/// tests/mechanics (RF synthesis + estimator against the FEM): the strain at
+/// 2-4 cm is 9-14 % above the reference-configuration strain at the pixel and
+/// within 3 % of the spatial one.
 ///
 /// Boundary conditions assumed (the forward model): a tissue block of known
 /// extent around the probe (`domain_*`: by default the paper phantom's
@@ -113,7 +155,30 @@ struct ModulusParams {
   /// there, and the force-indentation relation is governed by them, so an
   /// error there would rescale the whole map. m.
   double surface_layer_m = 0.008;
-  int smoothing_passes = 0; ///< 3x3 data-weighted means of the log update factor per iteration
+  /// 3x3 data-weighted means of the log update factor per iteration (see
+  /// "Regularisation": the update carries no detail finer than the strain
+  /// estimate resolves, ~5 mm).
+  int smoothing_passes = 2;
+  /// Contact-state fit (see "Contact edge" above): the near-surface layer,
+  /// depth below the undeformed surface, whose strain shape picks the
+  /// model's contact state for the pair. m; 0 disables the fit (the contact
+  /// state then follows F_pre alone).
+  double contact_fit_depth_m = 0.012;
+  /// Contact intervals (node-entry events) searched either side of the one
+  /// F_pre gives: 2 = one node pair either side for a symmetric contact.
+  int contact_search_events = 2;
+  int contact_fit_steps = 48; ///< trial pre-indentations across that window
+  /// The strain map is of the deformed tissue, as imaged (see
+  /// "Configuration" above): pixels are traced back to their material points
+  /// through the model's pre-deformation and the model's strain is taken per
+  /// current length. false: pixels are material points and the strain is per
+  /// reference length (the convention of sim::axial_strain_map's truth maps).
+  bool deformed_configuration = true;
+  /// Per element, the median of its pixels' strain (measured, and the
+  /// model's over the same pixels) instead of the mean: the estimator's
+  /// errors are heavy-tailed (peak hopping, decorrelation), and one outlier
+  /// moves an element's mean by more than an inclusion's contrast.
+  bool median_pooling = true;
 };
 
 /// Result status of reconstruct(); ok is the only one with a valid map.
@@ -152,17 +217,30 @@ public:
   std::vector<double> update_history;  ///< per iteration: median |log factor| of the updated elements
   double indentation_pre_m = 0.0;      ///< model indentation at F_pre (last iteration)
   double indentation_post_m = 0.0;     ///< model indentation at F_pre + ΔF
+  double contact_fit_shift_m = 0.0;    ///< d_a - d_pre of the contact-state fit (last iteration)
   int updated_elements = 0;            ///< elements with enough measured strain
 
 private:
   friend ModulusStatus reconstruct(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
                                    double) noexcept;
+  friend void pool_medians(ModulusWorkspace&, const io::FloatMap&) noexcept;
+  friend void trace_pixels(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
+                           bool) noexcept;
+  friend double fit_contact_increment(const ModulusParams&, ModulusWorkspace&, const io::FloatMap&, double,
+                                      double) noexcept;
   Mesh mesh_{};
   int lines_ = 0;
   int samples_ = 0;
   // Per strain pixel: radial direction of its line (lateral, depth) and its
   // position with the apex at the origin of the undeformed surface.
   std::vector<double> dir_x_, dir_y_, pos_x_, pos_y_;
+  // Per strain pixel, this iteration: its material point (NaN y: no valid
+  // strain, or outside the tissue) and F⁻¹ there (4 per pixel, column-major).
+  std::vector<double> ref_x_, ref_y_, f_inv_;
+  Eigen::VectorXd u_geom_; // the model's u(d_pre): the pre-deformation
+  // Median pooling: per-pixel model strain, pixels grouped by element.
+  std::vector<double> pixel_model_, group_meas_, group_model_;
+  std::vector<int> group_start_, pixel_element_cursor_;
   ContactSolver solver_;
   ContactSolution solution_;
   Eigen::VectorXd u_pre_, u_post_;
@@ -170,6 +248,12 @@ private:
   std::vector<double> sum_model_, sum_meas_, scratch_, log_factor_, smooth_;
   std::vector<int> count_;
   std::vector<char> informative_;
+  // Contact-state fit: candidate pixels (shallow enough), per interval the
+  // axial strain of its slope field at the fit pixels, and their Gram sums.
+  std::vector<int> fit_candidates_, fit_pixels_;
+  std::vector<double> fit_strain_; // interval-major: kMaxFitIntervals x fit_candidates_.size()
+  Eigen::VectorXd slope_field_;
+  static constexpr int kMaxFitIntervals = 16;
 };
 
 /// Reconstructs E from the axial strain map `strain` (compression positive,
