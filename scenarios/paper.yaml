@@ -110,6 +110,15 @@ elasto:
   history_frames: 16
   score_every_frames: 8
 
+modulus:                    # live Young's modulus (issue 15; src/palpa/runtime/modulus_setup.hpp)
+  enabled: true             # reconstruction on its own thread; modulus/ maps beside their truth in the run folder
+  rate_hz: 2.0              # one pair reconstructed per 0.5 s of frames (lock-step: also the map's latency)
+  render_law: modulus       # haptic spring k = k_per_kPa * E_roi[kPa]; strain_ratio: the paper's relative strain
+  k_per_kPa: 6.25           # N/m per kPa: 8-400 kPa onto the device's 50-2500 N/m (40 kPa background: 250 N/m)
+  stale_after_s: 2.0        # an older modulus map is not rendered (the force fades)
+  min_force_increment_N: 0.05
+  elevation_contact_width_m: 0.02   # the transducer's footprint in elevation (E is proportional to 1/w)
+
 operator:
   palpation_start_s: 0.0
   teleoperation_button_s: 13.0

@@ -401,3 +401,144 @@ TEST(RendererParams, RejectBadValuesByName) {
   s.k_reference_N_per_m = 1e5; // above k_max
   EXPECT_THROW(s.validate(), std::invalid_argument);
 }
+
+// ---- the modulus law (issue 15 item 3) --------------------------------------
+
+namespace {
+
+/// A Young's modulus map on the test grid, E = e0 + per_line·i + per_cell·j (Pa).
+io::FloatMap modulus_map(double e0, double per_line, double per_cell) {
+  io::FloatMap m = test::linear_strain_map(0.0f);
+  for (int i = 0; i < m.lines; ++i) {
+    for (int j = 0; j < m.samples; ++j) {
+      m.at(i, j) = static_cast<float>(e0 + per_line * i + per_cell * j);
+    }
+  }
+  return m;
+}
+
+haptics::StiffnessParams modulus_law() {
+  haptics::StiffnessParams s;
+  s.law = haptics::RenderLaw::modulus;
+  return s;
+}
+
+/// 2 s of ticks at a fixed ROI and push with `e` restamped every tick.
+haptics::HapticOutput settle(haptics::HapticRenderer& r, haptics::Elastogram e, double push_m) {
+  haptics::HapticOutput out;
+  for (int k = 0; k < 2000; ++k) {
+    const double t = 1e-3 * k;
+    e.timestamp_s = t;
+    e.modulus_timestamp_s = t;
+    out = r.tick({t, 0.0, 0.0, -push_m}, &e);
+  }
+  return out;
+}
+
+} // namespace
+
+TEST(Stiffness, ModulusLawIsTheGainTimesKpaInTheDeviceRange) {
+  const haptics::StiffnessParams p = modulus_law();
+  ASSERT_DOUBLE_EQ(p.k_per_kPa, 6.25); // the documented default
+  const double A = 1e-5;
+  const auto k = haptics::stiffness_from_modulus(p, A, 40e3);
+  ASSERT_TRUE(k.valid);
+  EXPECT_DOUBLE_EQ(k.k_render_N_per_m, 250.0);             // 6.25 N/m per kPa × 40 kPa
+  EXPECT_DOUBLE_EQ(k.k_physical_N_per_m, A * 40e3 / 0.01); // Eq. (17) with E_roi
+  EXPECT_DOUBLE_EQ(haptics::stiffness_from_modulus(p, A, 120e3).k_render_N_per_m, 750.0);
+  EXPECT_DOUBLE_EQ(haptics::stiffness_from_modulus(p, A, 1e3).k_render_N_per_m, 50.0);   // k_min
+  EXPECT_DOUBLE_EQ(haptics::stiffness_from_modulus(p, A, 1e6).k_render_N_per_m, 2500.0); // k_max
+  for (const double bad : {0.0, -5e3, std::numeric_limits<double>::quiet_NaN()}) {
+    EXPECT_FALSE(haptics::stiffness_from_modulus(p, A, bad).valid) << bad;
+  }
+  haptics::StiffnessParams q = p;
+  q.k_per_kPa = 0.0;
+  EXPECT_THROW(q.validate(), std::invalid_argument);
+}
+
+TEST(HapticRenderer, ModulusLawRendersTheRoiModulusInKpa) {
+  // E linear in both grid directions: the symmetric mask's weighted mean is
+  // E at the ROI's centre cell, so the spring is 6.25 N/m per kPa of it.
+  const io::FloatMap strain = test::linear_strain_map(0.01f);
+  const io::FloatMap modulus = modulus_map(30e3, 100.0, 50.0);
+  haptics::Elastogram e{&strain, nullptr, 0.01, 0.0, 1};
+  e.modulus = &modulus;
+  struct Case {
+    double u, v;
+    int i, j; // the ROI's centre cell: i = u, j = (v − 20) / 4
+  };
+  for (const Case c : {Case{32.0, 800.0, 32, 195}, Case{10.0, 400.0, 10, 95}}) {
+    haptics::HapticRenderer r(haptics::RendererParams{}, modulus_law(), VirtualProbeParams{},
+                              GridGeometry::of(strain), 0.03);
+    r.start(c.u, c.v);
+    const auto out = settle(r, e, 0.005);
+    const double e_c = 30e3 + 100.0 * c.i + 50.0 * c.j;
+    EXPECT_EQ(out.status, haptics::HapticStatus::ok);
+    EXPECT_NEAR(out.roi_modulus_Pa, e_c, 1e-6 * e_c);
+    EXPECT_NEAR(out.k_rendered_N_per_m, 6.25e-3 * e_c, 1e-5);
+    EXPECT_NEAR(out.fz_N, 6.25e-3 * e_c * 0.005, 1e-6);
+    EXPECT_NEAR(out.k_strain_N_per_m, 300.0, 1e-4); // the strain-ratio target, reported beside
+  }
+}
+
+TEST(HapticRenderer, ModulusLawHasNoDepthBiasWhereTheStrainRatioHasOne) {
+  // Uniform 40 kPa under a stress that decays with depth, σ(j) = 2 kPa /
+  // (1 + j/100): the strain falls 2.7-fold from j = 50 to j = 300, so the
+  // strain ratio renders the same tissue ~2.7 times stiffer deep; the
+  // modulus law renders 250 N/m at both depths.
+  io::FloatMap strain = test::linear_strain_map(0.0f);
+  for (int i = 0; i < strain.lines; ++i) {
+    for (int j = 0; j < strain.samples; ++j) {
+      strain.at(i, j) = static_cast<float>(2e3 / (1.0 + j / 100.0) / 40e3);
+    }
+  }
+  const io::FloatMap modulus = modulus_map(40e3, 0.0, 0.0);
+  haptics::Elastogram e{&strain, nullptr, haptics::reference_strain(strain), 0.0, 1};
+  e.modulus = &modulus;
+  const auto at_cell = [&](int j) {
+    haptics::HapticRenderer r(haptics::RendererParams{}, modulus_law(), VirtualProbeParams{},
+                              GridGeometry::of(strain), 0.03);
+    r.start(32.0, 20.0 + 4.0 * j);
+    return settle(r, e, 0.005);
+  };
+  const auto shallow = at_cell(50);
+  const auto deep = at_cell(300);
+  EXPECT_NEAR(shallow.k_rendered_N_per_m, 250.0, 1e-6);
+  EXPECT_NEAR(deep.k_rendered_N_per_m, 250.0, 1e-6);
+  EXPECT_NEAR(shallow.fz_N, deep.fz_N, 1e-9);
+  const double strain_ratio = deep.k_strain_N_per_m / shallow.k_strain_N_per_m;
+  EXPECT_NEAR(strain_ratio, (1.0 + 300 / 100.0) / (1.0 + 50 / 100.0), 0.02);
+}
+
+TEST(HapticRenderer, ModulusLawFadesWithoutAFreshModulusMap) {
+  const io::FloatMap strain = test::linear_strain_map(0.01f);
+  const io::FloatMap modulus = modulus_map(40e3, 0.0, 0.0);
+  haptics::HapticRenderer r(haptics::RendererParams{}, modulus_law(), VirtualProbeParams{},
+                            GridGeometry::of(strain), 0.03);
+  r.start(32.0, 800.0);
+  haptics::Elastogram e{&strain, nullptr, 0.01, 0.0, 1};
+  e.modulus = &modulus;
+  EXPECT_NEAR(settle(r, e, 0.005).fz_N, 1.25, 1e-6);
+  // The strain stays fresh but no modulus map: the force fades to zero.
+  haptics::HapticOutput out;
+  for (int k = 2000; k < 3000; ++k) {
+    const double t = 1e-3 * k;
+    const haptics::Elastogram only_strain{&strain, nullptr, 0.01, t, 1};
+    out = r.tick({t, 0.0, 0.0, -0.005}, &only_strain);
+  }
+  EXPECT_EQ(out.status, haptics::HapticStatus::stale_elastogram);
+  EXPECT_EQ(out.fz_N, 0.0);
+  // A map older than modulus_stale_after_s (2 s) fades it as well.
+  haptics::HapticRenderer r2(haptics::RendererParams{}, modulus_law(), VirtualProbeParams{},
+                             GridGeometry::of(strain), 0.03);
+  r2.start(32.0, 800.0);
+  for (int k = 0; k < 1000; ++k) {
+    const double t = 3.0 + 1e-3 * k;
+    haptics::Elastogram old{&strain, nullptr, 0.01, t, 1};
+    old.modulus = &modulus;
+    old.modulus_timestamp_s = 0.5;
+    out = r2.tick({t, 0.0, 0.0, -0.005}, &old);
+  }
+  EXPECT_EQ(out.status, haptics::HapticStatus::stale_elastogram);
+  EXPECT_EQ(out.fz_N, 0.0);
+}

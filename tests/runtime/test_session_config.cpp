@@ -194,3 +194,36 @@ TEST(SessionConfig, MissingFileAndBadYamlAreNamed) {
   EXPECT_NE(syntax.find("inline.yaml"), std::string::npos);
   EXPECT_NE(syntax.find("not valid YAML"), std::string::npos);
 }
+
+TEST(SessionConfig, ModulusSectionIsReadAndRangeChecked) {
+  const runtime::SessionConfig c =
+      runtime::load_session_config(kScenario, {{"modulus.render_law", "strain_ratio"},
+                                               {"modulus.rate_hz", "3"},
+                                               {"modulus.k_per_kPa", "5"},
+                                               {"modulus.elevation_contact_width_m", "0.015"},
+                                               {"modulus.domain_half_width_m", "0.05"}});
+  EXPECT_EQ(c.modulus.render_law, haptics::RenderLaw::strain_ratio);
+  EXPECT_DOUBLE_EQ(c.modulus.rate_hz, 3.0);
+  EXPECT_DOUBLE_EQ(c.modulus.k_per_kPa, 5.0);
+  EXPECT_DOUBLE_EQ(c.modulus.params.probe.elevation_contact_width_m, 0.015);
+  EXPECT_DOUBLE_EQ(c.modulus.params.domain_x_min_m, -0.05);
+  EXPECT_DOUBLE_EQ(c.modulus.params.domain_x_max_m, 0.05);
+  struct Case {
+    const char* key;
+    const char* value;
+    const char* expect;
+  };
+  for (const Case& k : {
+           Case{"modulus.render_law", "kpa", "one of: strain_ratio, modulus"},
+           Case{"modulus.rate_hz", "0", "modulus.rate_hz"},
+           Case{"modulus.k_per_kPa", "-1", "modulus.k_per_kPa"},
+           Case{"modulus.poisson_ratio", "0.5", "modulus.poisson_ratio"},
+           Case{"modulus.iterations", "0", "modulus.iterations"},
+           Case{"modulus.enabled", "often", "modulus.enabled"},
+           Case{"modulus.gain", "1", "modulus.gain"},
+       }) {
+    const std::string msg = with(k.key, k.value);
+    EXPECT_NE(msg.find(k.expect), std::string::npos) << k.key << "=" << k.value << " -> '" << msg << "'";
+    EXPECT_NE(msg.find("paper.yaml"), std::string::npos) << msg;
+  }
+}

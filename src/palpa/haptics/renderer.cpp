@@ -94,20 +94,44 @@ const HapticOutput& HapticRenderer::tick(const HapticInput& in, const Elastogram
       latest != nullptr && latest->strain != nullptr && in.t_s - latest->timestamp_s <= rp_.stale_after_s;
   o.status = HapticStatus::stale_elastogram;
   double literal_force = 0.0;
+  bool strain_ok = false;
   if (fresh) {
     const RoiStrain roi = probe_.strain(*latest->strain, latest->confidence);
     const StiffnessEstimate k = roi.valid
                                     ? stiffness_from_strain(sp_, area_m2, roi.mean, latest->reference_strain)
                                     : StiffnessEstimate{};
+    strain_ok = k.valid;
+    o.status = HapticStatus::no_valid_strain;
     if (k.valid) {
-      o.status = HapticStatus::ok;
       o.roi_strain = roi.mean;
-      o.k_target_N_per_m = k.k_render_N_per_m;
+      o.k_strain_N_per_m = k.k_render_N_per_m;
       literal_force = eq14_17_force(area_m2, sp_.reference_modulus_Pa, sp_.contact_width_m, roi.mean);
-      usable = 1.0;
-    } else {
-      o.status = HapticStatus::no_valid_strain;
     }
+  }
+  const bool modulus_fresh = latest != nullptr && latest->modulus != nullptr &&
+                             in.t_s - latest->modulus_timestamp_s <= sp_.modulus_stale_after_s;
+  bool modulus_ok = false;
+  if (modulus_fresh) {
+    // E_roi: the modulus map weighted like the strain (Eq. 12-13 mask).
+    const RoiStrain roi = probe_.strain(*latest->modulus, nullptr);
+    const StiffnessEstimate k =
+        roi.valid ? stiffness_from_modulus(sp_, area_m2, roi.mean) : StiffnessEstimate{};
+    modulus_ok = k.valid;
+    if (k.valid) {
+      o.roi_modulus_Pa = roi.mean;
+      o.k_modulus_N_per_m = k.k_render_N_per_m;
+    }
+  }
+  if (sp_.law == RenderLaw::modulus) {
+    o.status = modulus_ok      ? HapticStatus::ok
+               : modulus_fresh ? HapticStatus::no_valid_strain
+                               : HapticStatus::stale_elastogram;
+    usable = modulus_ok ? 1.0 : 0.0;
+    o.k_target_N_per_m = modulus_ok ? o.k_modulus_N_per_m : o.k_target_N_per_m;
+  } else if (strain_ok) {
+    o.status = HapticStatus::ok;
+    usable = 1.0;
+    o.k_target_N_per_m = o.k_strain_N_per_m;
   }
 
   // 3. Rendered stiffness: low-pass, then rate limit (holds while unusable).

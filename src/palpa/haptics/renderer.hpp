@@ -11,7 +11,11 @@
 ///     fades out and nothing else is updated;
 ///  2. ROI moved by Eq. (18); ROI strain and target stiffness from the latest
 ///     elastogram, unless it is stale (older than `stale_after_s`) or the
-///     ROI has no valid strain;
+///     ROI has no valid strain; with `StiffnessParams::law` = modulus the
+///     target comes from the ROI's modulus E_roi on the latest modulus map
+///     (weighted like the strain, stiffness.hpp), unless that map is older
+///     than `modulus_stale_after_s` or holds no valid modulus in the ROI
+///     (both targets are reported whenever their maps allow);
 ///  3. rendered stiffness: first-order low-pass of the target (time constant
 ///     `stiffness_time_constant_s`) then a rate limit
 ///     (`max_stiffness_rate_N_per_m_per_s`): the elastogram changes at frame
@@ -68,6 +72,10 @@ struct Elastogram {
   double reference_strain = 0.0;
   double timestamp_s = 0.0;
   std::uint64_t frame_id = 0;
+  /// The latest Young's modulus map (Pa, NaN = none) on the strain's grid,
+  /// or null; its post frame's stamp.
+  const io::FloatMap* modulus = nullptr;
+  double modulus_timestamp_s = 0.0;
 };
 
 struct HapticInput {
@@ -90,7 +98,10 @@ struct HapticOutput {
   double fz_N = 0.0;               ///< force to send along the handler z
   double roi_u = 0.0, roi_v = 0.0; ///< ROI centre, RF pixels (scan line, sample)
   double roi_strain = 0.0;         ///< ε̄_roi (last valid)
-  double k_target_N_per_m = 0.0;
+  double roi_modulus_Pa = 0.0;     ///< E_roi on the modulus map (last valid)
+  double k_strain_N_per_m = 0.0;   ///< target of the strain-ratio law (last valid)
+  double k_modulus_N_per_m = 0.0;  ///< target of the modulus law (last valid)
+  double k_target_N_per_m = 0.0;   ///< the target of the configured law
   double k_rendered_N_per_m = 0.0;
   double fade = 0.0;              ///< g
   double energy_J = 0.0;          ///< E_obs

@@ -22,6 +22,19 @@ void StiffnessParams::validate() const {
               k_reference_N_per_m <= k_max_N_per_m,
           "k_reference_N_per_m", k_reference_N_per_m, "a stiffness in [k_min_N_per_m, k_max_N_per_m]");
   require(std::isfinite(min_strain) && min_strain >= 0.0, "min_strain", min_strain, "a strain >= 0");
+  require(law == RenderLaw::strain_ratio || law == RenderLaw::modulus, "law", static_cast<double>(law),
+          "strain_ratio (0) or modulus (1)");
+  require(std::isfinite(k_per_kPa) && k_per_kPa > 0.0, "k_per_kPa", k_per_kPa, "a gain > 0 N/m per kPa");
+  require(std::isfinite(modulus_stale_after_s) && modulus_stale_after_s > 0.0, "modulus_stale_after_s",
+          modulus_stale_after_s, "a time > 0 s");
+}
+
+const char* to_string(RenderLaw l) noexcept {
+  switch (l) {
+  case RenderLaw::strain_ratio: return "strain_ratio";
+  case RenderLaw::modulus: return "modulus";
+  }
+  return "unknown";
 }
 
 double eq17_stiffness(double area_m2, double modulus_Pa, double length_m) noexcept {
@@ -50,6 +63,23 @@ StiffnessEstimate stiffness_from_strain(const StiffnessParams& p, double area_m2
   const double gain =
       p.k_reference_N_per_m / eq17_stiffness(area_m2, p.reference_modulus_Pa, p.contact_width_m);
   s.k_render_N_per_m = std::clamp(gain * s.k_physical_N_per_m, p.k_min_N_per_m, p.k_max_N_per_m);
+  s.valid = true;
+  return s;
+}
+
+} // namespace palpa::haptics
+
+namespace palpa::haptics {
+
+StiffnessEstimate stiffness_from_modulus(const StiffnessParams& p, double area_m2,
+                                         double modulus_Pa) noexcept {
+  StiffnessEstimate s;
+  if (!(std::isfinite(modulus_Pa) && modulus_Pa > 0.0 && std::isfinite(area_m2) && area_m2 > 0.0)) {
+    return s;
+  }
+  s.modulus_Pa = modulus_Pa;
+  s.k_physical_N_per_m = eq17_stiffness(area_m2, modulus_Pa, p.contact_width_m); // Eq. (17) with E_roi
+  s.k_render_N_per_m = std::clamp(p.k_per_kPa * 1e-3 * modulus_Pa, p.k_min_N_per_m, p.k_max_N_per_m);
   s.valid = true;
   return s;
 }

@@ -36,6 +36,9 @@ void ControlLoop::sense(const TickInput& in) noexcept {
   out_.f_meas_N = fs == hw::Status::ok || fs == hw::Status::stale
                       ? control::compression_force_N(cfg_.calibration, b_R_s, out_.wrench.w, cfg_.s_M_cp)
                       : kNaN;
+  if (force_log_ != nullptr && fs == hw::Status::ok) {
+    force_log_->push(out_.wrench.t_s, out_.f_meas_N); // lock-free; a repeated stamp is ignored
+  }
   out_.haptic_read = dev_.haptic.read(in.clock_s, out_.haptic);
   out_.in_contact = out_.f_meas_N > cfg_.contact_threshold_N;
 }

@@ -40,6 +40,7 @@
 #include "palpa/control/stiffness_estimator.hpp"
 #include "palpa/haptics/renderer.hpp"
 #include "palpa/hw/interfaces.hpp"
+#include "palpa/runtime/force_history.hpp"
 #include "palpa/runtime/mode_machine.hpp"
 #include "palpa/runtime/supervisor.hpp"
 
@@ -158,6 +159,9 @@ public:
   void stop() noexcept { stop_requested_ = true; }
   /// Moves the haptic ROI to (u, v) RF pixels; only in haptic feedback.
   bool move_roi(double u, double v) noexcept;
+  /// Every valid compensated force sample (stamp, N) goes to `h` from the
+  /// next step() on (null: none); for the imaging side (modulus_stage.hpp).
+  void log_forces(ForceHistory* h) noexcept { force_log_ = h; }
   /// New controller parameters; only in Idle (validated: false if refused or bad).
   bool set_controller(const control::ControllerParams& p) noexcept;
 
@@ -194,6 +198,7 @@ private:
   TickOutput out_{};
   double t_s_ = 0.0; ///< the current tick's timeline time (for the operator calls)
   bool stop_requested_ = false;
+  ForceHistory* force_log_ = nullptr;
   ModeResult pending_{}; ///< the tick's accepted mode request, applied after on_tick()
   hw::Status last_robot_write_ = hw::Status::ok;
   hw::Status last_haptic_write_ = hw::Status::ok;

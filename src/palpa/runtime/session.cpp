@@ -19,6 +19,8 @@
 #include "palpa/elasto/scan_convert.hpp"
 #include "palpa/runtime/control_loop.hpp"
 #include "palpa/runtime/imaging.hpp"
+#include "palpa/runtime/modulus_report.hpp"
+#include "palpa/runtime/modulus_stage.hpp"
 #include "palpa/runtime/phase_log.hpp"
 #include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/recorder.hpp"
@@ -73,6 +75,9 @@ ProductConfig product_config(const SessionConfig& cfg, const SimWorld& world,
   p.contact_threshold_N = cfg.contact_threshold_N;
   p.renderer = cfg.renderer;
   p.stiffness = cfg.stiffness;
+  p.stiffness.law = cfg.modulus.render_law; // the modulus: section (modulus_setup.hpp)
+  p.stiffness.k_per_kPa = cfg.modulus.k_per_kPa;
+  p.stiffness.modulus_stale_after_s = cfg.modulus.stale_after_s;
   p.virtual_probe = cfg.virtual_probe;
   p.s_M_cp = world.s_M_cp();
   p.calibration = calib;
@@ -296,6 +301,11 @@ public:
     std::sort(snap_times_.begin(), snap_times_.end());
   }
   void run();
+  /// The live modulus stage whose maps go to the haptic loop with each elastogram (or null).
+  void use_modulus(ModulusStage* m, ModulusSnapshots* snaps) noexcept {
+    modulus_ = m;
+    modulus_snaps_ = snaps;
+  }
 
   // Results.
   [[nodiscard]] long tick() const noexcept { return tick_; }
@@ -350,6 +360,9 @@ private:
   RealtimeResult rt_;
   SessionTelemetry row_;
   const haptics::Elastogram* elastogram_ = nullptr;
+  ModulusStage* modulus_ = nullptr;
+  ModulusSnapshots* modulus_snaps_ = nullptr;
+  haptics::Elastogram with_modulus_{}; ///< the elastogram and the latest modulus map
   double next_frame_clock_ = 0.0;
   std::uint64_t last_frame_id_ = 0;
   long tick_ = 0, stalled_ticks_ = 0, late_periods_ = 0, missed_periods_ = 0;
@@ -431,6 +444,9 @@ void Timeline::run() {
   if (imaging_.pending()) {
     imaging_.wait();
   }
+  if (modulus_ != nullptr) {
+    modulus_->finish();
+  }
   if (rt_.fifo || rt_.memory_locked) {
     make_current_thread_normal(rt_.memory_locked); // the report is not real time
   }
@@ -470,6 +486,14 @@ void Timeline::frame_boundary(double t, double clock) {
   if (imaging_.pending() && elasto_ready) {
     imaging_.wait();
     elastogram_ = imaging_.latest();
+    if (modulus_ != nullptr && elastogram_ != nullptr) {
+      with_modulus_ = *elastogram_;
+      if (const PublishedModulus* m = modulus_->latest()) {
+        with_modulus_.modulus = &m->modulus;
+        with_modulus_.modulus_timestamp_s = m->timestamp_s;
+      }
+      elastogram_ = &with_modulus_;
+    }
   }
   if (!elasto_ready) {
     ++elasto_skipped;
@@ -477,6 +501,9 @@ void Timeline::frame_boundary(double t, double clock) {
              world_.scanner().latest(clock, last_frame_id_, imaging_.input()) == hw::Status::ok) {
     last_frame_id_ = imaging_.input().frame_id;
     scorer_.taken(imaging_.pushes(), world_.last_frame());
+    if (modulus_snaps_ != nullptr) {
+      modulus_snaps_->taken(imaging_.pushes(), world_.last_frame());
+    }
     if (rf_rec_ != nullptr) {
       rf_rec_->taken(imaging_.pushes(), world_.last_frame(), row_.control.f_meas_N);
     }
@@ -486,6 +513,9 @@ void Timeline::frame_boundary(double t, double clock) {
       const bool haptic = loop_.mode() == Mode::haptic_feedback;
       snaps_.request(t, to_string(loop_.mode()).data(), r.last().roi_u, r.last().roi_v,
                      haptic ? r.probe().roi_lines() * spacing[0] : 0.0, r.probe().roi_samples() * spacing[1]);
+      if (modulus_snaps_ != nullptr) {
+        modulus_snaps_->request(t, to_string(loop_.mode()).data());
+      }
       ++next_snapshot_;
     }
     imaging_.submit();
@@ -724,6 +754,15 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   SnapshotWriter snaps(opt.out_dir, frame_tpl, strain_tpl);
   imaging.add_observer(scorer);
   imaging.add_observer(snaps);
+  ForceHistory forces;
+  std::unique_ptr<ModulusStage> modulus;
+  std::unique_ptr<ModulusSnapshots> modulus_snaps;
+  if (cfg.modulus.enabled) {
+    modulus = std::make_unique<ModulusStage>(cfg.modulus, frame_tpl, strain_tpl, forces, opt.realtime);
+    imaging.add_observer(*modulus);
+    modulus_snaps = std::make_unique<ModulusSnapshots>(opt.out_dir, cfg, frame_tpl, strain_tpl);
+    modulus->on_published([&s = *modulus_snaps](const PublishedModulus& m) { s.on_published(m); });
+  }
   std::unique_ptr<RfRecordingObserver> rf_rec;
   if (!opt.record_rf.empty()) {
     rf_rec = std::make_unique<RfRecordingObserver>(opt.record_rf, frame_tpl, world.br_M_ph());
@@ -738,11 +777,16 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   }
   const auto wall0 = WallClock::now();
   const control::GravityCalibration calib = world.calibrate();
+  if (modulus_snaps) {
+    modulus_snaps->set_clock0(world.clock0());
+  }
   hw::HapticDevice* handler = obs != nullptr ? obs->haptic_device() : nullptr;
   ControlLoop loop(product_config(cfg, world, calib),
                    LoopDevices{world.robot(), world.force(), handler != nullptr ? *handler : world.haptic()},
                    imaging_geometry(cfg, frame_tpl, strain_tpl));
+  loop.log_forces(&forces);
   Timeline timeline(cfg, opt, world, imaging, loop, scorer, snaps, rf_rec.get());
+  timeline.use_modulus(modulus.get(), modulus_snaps.get());
   timeline.run();
   timeline.telemetry().close(); // drains and flushes; throws naming the file
 
@@ -762,6 +806,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   d.realtime_paced = opt.realtime;
   d.snapshots = snaps.snapshots;
   add_notes(facts, opt.realtime, d);
+  if (modulus) {
+    modulus_notes(*modulus, *modulus_snaps, simulated_s, d.notes);
+  }
   if (rf_rec) {
     rf_rec->close(d.notes);
   }

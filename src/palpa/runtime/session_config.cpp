@@ -377,9 +377,9 @@ void fail_cfg(const SessionConfig& c, const std::string& key, double v, const st
 } // namespace
 
 const std::vector<std::string>& session_sections() {
-  static const std::vector<std::string> k = {"session",  "robot",      "sensor", "calibration",
-                                             "control",  "supervisor", "haptic", "elasto",
-                                             "operator", "snapshots",  "faults", "realtime"};
+  static const std::vector<std::string> k = {"session",    "robot",    "sensor", "calibration", "control",
+                                             "supervisor", "haptic",   "elasto", "operator",    "snapshots",
+                                             "faults",     "realtime", "modulus"};
   return k;
 }
 
@@ -484,6 +484,7 @@ SessionConfig parse_session_config(const std::string& yaml_text, const std::stri
   read_control(top, c);
   read_haptic(top, c);
   read_elasto(top, c);
+  read_modulus(top, c.modulus);
   read_operator(top, c);
   read_lists(top, c);
   if (!c.workspace_given) {

@@ -52,6 +52,7 @@
 ///                haptic_button_s, haptic_path {start_s, side_m, positions,
 ///                positions_per_s, repetitions, push_depth_m, push_ramp_s,
 ///                roi_start_depth_m}, resets_s [operator reset presses, s]
+///   modulus:     see runtime/modulus_setup.hpp (the live modulus stage)
 ///   snapshots:   [times in s]
 ///   faults:      [{type, start_s, duration_s, magnitude}]
 
@@ -66,6 +67,7 @@
 #include "palpa/haptics/renderer.hpp"
 #include "palpa/runtime/faults.hpp"
 #include "palpa/runtime/handler_script.hpp"
+#include "palpa/runtime/modulus_setup.hpp"
 #include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/supervisor.hpp"
 #include "palpa/sim/scenario.hpp"
@@ -154,6 +156,7 @@ struct SessionConfig {
   haptics::StiffnessParams stiffness{};
   haptics::VirtualProbeParams virtual_probe{};
   ElastoSetup elasto{};
+  ModulusSetup modulus{}; ///< the live Young's modulus stage and the renderer's law
   OperatorTimeline timeline{};
   std::vector<double> snapshot_times_s;
   std::vector<FaultSpec> faults;

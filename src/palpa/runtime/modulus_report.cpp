@@ -1,0 +1,121 @@
+#include "palpa/runtime/modulus_report.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
+
+#include "palpa/io/metaimage.hpp"
+
+namespace palpa::runtime {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+double median(std::vector<double>& v) {
+  if (v.empty()) {
+    return kNaN;
+  }
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+std::string kpa(double pa) {
+  return std::isfinite(pa) ? fmt::format("{:.1f}", pa * 1e-3) : "n/a";
+}
+
+} // namespace
+
+void true_modulus_map(const sim::Phantom& phantom, const sim::ProbeParams& probe,
+                      const Eigen::Isometry3d& ph_M_cp, io::FloatMap& truth, std::vector<int>& region) {
+  region.assign(truth.data.size(), -2);
+  const double dr_m = probe.sound_speed_m_per_s / (2.0 * probe.sampling_frequency_hz);
+  const double mid = 0.5 * (probe.lines - 1);
+  for (int i = 0; i < truth.lines; ++i) {
+    const double th = (truth.offset[0] + i * truth.spacing[0] - mid) * probe.line_pitch_rad;
+    for (int j = 0; j < truth.samples; ++j) {
+      const double rr = probe.radius_m + (truth.offset[1] + j * truth.spacing[1]) * dr_m;
+      // Centre of curvature at (0, −R, 0) in the probe contact frame.
+      const Eigen::Vector3d p_ph =
+          ph_M_cp * Eigen::Vector3d(rr * std::sin(th), rr * std::cos(th) - probe.radius_m, 0.0);
+      const std::size_t k =
+          static_cast<std::size_t>(i) * static_cast<std::size_t>(truth.samples) + static_cast<std::size_t>(j);
+      if (phantom.inside(p_ph)) {
+        region[k] = phantom.region(p_ph);
+        truth.data[k] = static_cast<float>(phantom.modulus_at(p_ph));
+      } else {
+        truth.data[k] = std::numeric_limits<float>::quiet_NaN();
+      }
+    }
+  }
+}
+
+ModulusSnapshots::ModulusSnapshots(std::filesystem::path run_dir, const SessionConfig& cfg,
+                                   const io::RfFrame& /*frame_tpl*/, const io::FloatMap& strain_tpl)
+    : dir_(std::move(run_dir)), cfg_(cfg), ring_(256), truth_(strain_tpl) {
+  std::filesystem::create_directories(dir_ / "modulus");
+}
+
+void ModulusSnapshots::on_published(const PublishedModulus& m) {
+  if (pending_.empty()) {
+    return;
+  }
+  const Request r = pending_.front();
+  pending_.erase(pending_.begin());
+  const FrameTruth& f = ring_[m.post_push % ring_.size()];
+  ModulusComparison c;
+  c.label = r.label;
+  c.t_s = r.t;
+  c.map_t_s = m.timestamp_s - clock0_;
+  c.file = fmt::format("modulus/{}_t{:06.2f}.mhd", r.label, r.t);
+  io::write(dir_ / c.file, m.modulus);
+  true_modulus_map(cfg_.world.phantom, cfg_.world.probe, f.ph_M_cp, truth_, region_);
+  io::write(dir_ / fmt::format("modulus/{}_t{:06.2f}_truth.mhd", r.label, r.t), truth_);
+  const std::size_t n_inc = cfg_.world.phantom.inclusions.size();
+  std::vector<std::vector<double>> est(n_inc + 1), tru(n_inc + 1); // [0] background
+  for (std::size_t k = 0; k < region_.size(); ++k) {
+    const float e = m.modulus.data[k];
+    if (region_[k] < -1 || !std::isfinite(e)) {
+      continue;
+    }
+    const auto slot = static_cast<std::size_t>(region_[k] + 1);
+    est[slot].push_back(e);
+    tru[slot].push_back(truth_.data[k]);
+  }
+  c.background_est = median(est[0]);
+  c.background_true = median(tru[0]);
+  for (std::size_t i = 1; i <= n_inc; ++i) {
+    c.inclusion_pixels.push_back(static_cast<int>(est[i].size()));
+    c.inclusion_est.push_back(median(est[i]));
+    c.inclusion_true.push_back(median(tru[i]));
+  }
+  comparisons.push_back(std::move(c));
+}
+
+void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, double simulated_s,
+                   std::vector<std::string>& notes) {
+  const double span = stage.last_published_s() - stage.first_published_s();
+  notes.push_back(fmt::format(
+      "modulus stage: {} maps published in {:.1f} s simulated ({:.2f} maps/s over the span of their "
+      "frames), {:.0f} ms wall per reconstruction (mean, its own thread: at most {:.1f} maps/s); pairs "
+      "taken {}, dropped while busy {}, skipped for |dF| too small or no force sample {}, failed {}",
+      stage.published(), simulated_s, stage.published() > 1 ? (stage.published() - 1) / span : 0.0,
+      stage.mean_ms_per_map(), 1000.0 / stage.mean_ms_per_map(), stage.taken(), stage.dropped_busy(),
+      stage.skipped_force(), stage.failed()));
+  for (const ModulusComparison& c : snaps.comparisons) {
+    std::string line = fmt::format(
+        "modulus vs truth, {} at t = {:.2f} s ({}, map of t = {:.2f} s): background {} kPa (true {})",
+        c.label, c.t_s, c.file, c.map_t_s, kpa(c.background_est), kpa(c.background_true));
+    for (std::size_t i = 0; i < c.inclusion_est.size(); ++i) {
+      line += c.inclusion_pixels[i] > 0 ? fmt::format("; inclusion {} {} kPa (true {})", i + 1,
+                                                      kpa(c.inclusion_est[i]), kpa(c.inclusion_true[i]))
+                                        : fmt::format("; inclusion {} not imaged", i + 1);
+    }
+    notes.push_back(line);
+  }
+}
+
+} // namespace palpa::runtime

@@ -1,0 +1,83 @@
+#pragma once
+/// @file
+/// The run folder's `modulus/` (issue 15 item 3) and the report's lines on
+/// the live modulus stage. At each snapshot time of the scenario the first
+/// modulus map published after it is written as
+/// `modulus/<phase>_t<seconds>.mhd` (MetaImage float, Pa, the strain map's
+/// grid in RF pixels and layout: io/metaimage.hpp), beside the simulator's
+/// true modulus projected on the same grid, `..._truth.mhd`, and both are
+/// compared: the median estimate against the truth over the background and
+/// over each inclusion (the pixels whose true region it is).
+///
+/// Truth projection: the pixel (scan line u, sample v) of the map's post
+/// frame is the point at range R + v·c/(2 fs) on the line of angle
+/// (u − (lines−1)/2)·pitch from the probe's centre of curvature, at the
+/// probe's pose of that frame, in the undeformed phantom (the mapping of the
+/// strain truth, sim::axial_strain_map); outside the phantom it is NaN.
+///
+/// Threads: taken() and request() on the control thread while the imaging
+/// stage is idle, on_published() on the imaging thread (the modulus stage's
+/// collect()); not real-time (writes files).
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "palpa/io/image.hpp"
+#include "palpa/runtime/modulus_stage.hpp"
+#include "palpa/runtime/session_config.hpp"
+#include "palpa/runtime/sim_world.hpp"
+
+namespace palpa::runtime {
+
+/// Medians of one snapshot: estimate against truth per region, Pa (NaN: no pixel).
+struct ModulusComparison {
+  std::string label;
+  double t_s = 0.0;     ///< requested (timeline) time
+  double map_t_s = 0.0; ///< the map's post frame, timeline time
+  std::string file;     ///< relative to the run folder
+  double background_est = 0.0, background_true = 0.0;
+  std::vector<double> inclusion_est, inclusion_true; ///< per inclusion of the phantom
+  std::vector<int> inclusion_pixels;
+};
+
+/// The true modulus (Pa, NaN outside the phantom) and the region index
+/// (−1 background, k inclusion k, −2 outside) on the grid of `grid`, for the
+/// probe pose and geometry of a frame. Not real-time.
+void true_modulus_map(const sim::Phantom& phantom, const sim::ProbeParams& probe,
+                      const Eigen::Isometry3d& ph_M_cp, io::FloatMap& truth, std::vector<int>& region);
+
+class ModulusSnapshots final {
+public:
+  ModulusSnapshots(std::filesystem::path run_dir, const SessionConfig& cfg, const io::RfFrame& frame_tpl,
+                   const io::FloatMap& strain_tpl);
+  /// The truth of the frame the imaging takes as push `push_index`.
+  void taken(std::uint64_t push_index, const FrameTruth& f) { ring_[push_index % ring_.size()] = f; }
+  /// A snapshot of the next map published (timeline time t, phase label).
+  void request(double t, const char* label) { pending_.push_back({t, label}); }
+  /// The modulus stage's publication hook.
+  void on_published(const PublishedModulus& m);
+  void set_clock0(double clock0_s) noexcept { clock0_ = clock0_s; }
+
+  std::vector<ModulusComparison> comparisons;
+
+private:
+  struct Request {
+    double t;
+    std::string label;
+  };
+  std::filesystem::path dir_;
+  const SessionConfig& cfg_;
+  std::vector<FrameTruth> ring_;
+  std::vector<Request> pending_;
+  io::FloatMap truth_;
+  std::vector<int> region_;
+  double clock0_ = 0.0;
+};
+
+/// Lines for report.md: the stage's rate, cost and drops, and each snapshot's comparison.
+void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, double simulated_s,
+                   std::vector<std::string>& notes);
+
+} // namespace palpa::runtime

@@ -1,0 +1,44 @@
+#pragma once
+/// @file
+/// The `modulus:` section of a session file: the product's live Young's
+/// modulus stage (runtime/modulus_stage.hpp, issue 15 item 3) and the law
+/// the haptic renderer takes its stiffness from. Every key is optional and
+/// range-checked (io::ConfigError naming the file, key, value):
+///
+///   modulus:  enabled, rate_hz, render_law (strain_ratio | modulus),
+///             k_per_kPa, stale_after_s, min_force_increment_N,
+///             elevation_contact_width_m, domain_half_width_m, domain_depth_m,
+///             element_size_m, poisson_ratio, iterations
+
+#include "palpa/haptics/stiffness.hpp"
+#include "palpa/io/yaml_section.hpp"
+#include "palpa/mechanics/modulus.hpp"
+
+namespace palpa::runtime {
+
+struct ModulusSetup {
+  bool enabled = false; ///< run the modulus stage (and write modulus/ in the run folder)
+  /// Maps per second the stage is fed at (one pair per 1/rate_hz of frame
+  /// time); in lock-step runs also the latency of a map to the haptic loop.
+  double rate_hz = 2.0;
+  /// Pairs whose force changed by less than this between their frames are
+  /// not reconstructed (the scale of E is ΔF: too small a ΔF is noise), N.
+  double min_force_increment_N = 0.05;
+  /// The renderer's law and its gain (haptics::StiffnessParams: law,
+  /// k_per_kPa, modulus_stale_after_s); copied into the product's
+  /// stiffness parameters by the session.
+  haptics::RenderLaw render_law = haptics::RenderLaw::strain_ratio;
+  double k_per_kPa = 6.25;
+  double stale_after_s = 2.0;
+  /// The reconstruction (the probe's arc and aperture are the RF frame's;
+  /// the elevation contact width and the tissue block are set here).
+  mechanics::ModulusParams params{};
+
+  /// Throws std::invalid_argument naming the first bad field.
+  void validate() const;
+};
+
+/// Reads `modulus:` of the session file's top-level mapping into `m`.
+void read_modulus(const io::YamlSection& top, ModulusSetup& m);
+
+} // namespace palpa::runtime

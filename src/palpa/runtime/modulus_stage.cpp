@@ -1,0 +1,136 @@
+#include "palpa/runtime/modulus_stage.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <utility>
+
+namespace palpa::runtime {
+
+namespace {
+
+constexpr std::size_t kStampRing = 64; ///< frames whose stamps are kept (> band pairing's history)
+
+/// The reconstruction's parameters with the indenter of the imaging probe.
+mechanics::ModulusParams indenter_of(const ModulusSetup& s, const io::RfFrame& frame) {
+  s.validate();
+  if (!frame.geometry.convex) {
+    throw std::invalid_argument("modulus: the live modulus stage needs a convex probe (the indenter model)");
+  }
+  mechanics::ModulusParams p = s.params;
+  p.probe.radius_m = frame.geometry.transducer_radius_m;
+  p.probe.half_aperture_rad = 0.5 * (frame.lines - 1) * frame.geometry.scan_line_pitch;
+  return p;
+}
+
+PublishedModulus empty_slot(const io::FloatMap& modulus_tpl) {
+  PublishedModulus m;
+  m.modulus = modulus_tpl;
+  return m;
+}
+
+} // namespace
+
+ModulusStage::ModulusStage(const ModulusSetup& setup, const io::RfFrame& frame_template,
+                           const io::FloatMap& strain_template, const ForceHistory& forces, bool realtime)
+    : setup_(setup), params_(indenter_of(setup, frame_template)), forces_(forces), realtime_(realtime),
+      ws_(params_, {frame_template.geometry, frame_template.lines}, strain_template),
+      frame_stamps_(kStampRing, std::numeric_limits<double>::quiet_NaN()), strain_in_(strain_template),
+      buffer_(empty_slot(ws_.modulus)), stage_([this] { run(); }) {}
+
+double ModulusStage::mean_ms_per_map() const noexcept {
+  const int n = published_ + failed_;
+  return n > 0 ? ms_sum_ / n : std::numeric_limits<double>::quiet_NaN();
+}
+
+void ModulusStage::run() {
+  const auto t0 = std::chrono::steady_clock::now();
+  status_ = mechanics::reconstruct(params_, ws_, strain_in_, job_.force_pre_N, job_.force_increment_N);
+  if (status_ == mechanics::ModulusStatus::ok) {
+    PublishedModulus& slot = buffer_.write_buffer(); // published by the owner in collect()
+    slot.modulus.data = ws_.modulus.data;            // same size: no allocation
+  }
+  job_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void ModulusStage::collect() {
+  in_flight_ = false;
+  stage_.wait(); // rethrows what the reconstruction threw
+  ms_sum_ += job_ms_;
+  if (status_ != mechanics::ModulusStatus::ok) {
+    ++failed_;
+    return;
+  }
+  PublishedModulus& slot = buffer_.write_buffer();
+  slot.timestamp_s = job_.timestamp_s;
+  slot.pre_timestamp_s = job_.pre_timestamp_s;
+  slot.force_pre_N = job_.force_pre_N;
+  slot.force_increment_N = job_.force_increment_N;
+  slot.frame_id = job_.frame_id;
+  slot.post_push = job_.post_push;
+  slot.modulus.timestamp_s = job_.timestamp_s;
+  slot.modulus.frame_id = job_.frame_id;
+  slot.valid = true;
+  buffer_.publish();
+  if (published_ == 0) {
+    first_published_s_ = slot.timestamp_s;
+  }
+  last_published_s_ = slot.timestamp_s;
+  ++published_;
+  if (on_published_) {
+    on_published_(slot); // the slot is only read from now on (by the control thread too)
+  }
+}
+
+void ModulusStage::on_frame(const ImagingFrame& f) {
+  const double t = f.rf.timestamp_s;
+  frame_stamps_[f.push_index % kStampRing] = t;
+  const double period = 1.0 / setup_.rate_hz;
+  constexpr double kEps = 1e-9;
+  if (in_flight_ && (realtime_ ? !stage_.busy() : t + kEps >= job_.timestamp_s + period)) {
+    collect();
+  }
+  if (!f.published || t + kEps < last_taken_s_ + period) {
+    return;
+  }
+  if (in_flight_) {
+    ++dropped_busy_; // paced: the stage is still busy with the last pair
+    return;
+  }
+  const double t_pre = f.push_index - f.pre_push < kStampRing ? frame_stamps_[f.pre_push % kStampRing]
+                                                              : std::numeric_limits<double>::quiet_NaN();
+  const double f_pre = forces_.at(t_pre);
+  const double f_post = forces_.at(t);
+  if (!(std::isfinite(f_pre) && std::isfinite(f_post)) ||
+      !(std::abs(f_post - f_pre) >= setup_.min_force_increment_N)) {
+    ++skipped_force_;
+    return;
+  }
+  strain_in_.data = f.strain.data; // same size: no allocation
+  job_.timestamp_s = t;
+  job_.pre_timestamp_s = t_pre;
+  job_.force_pre_N = f_pre;
+  job_.force_increment_N = f_post - f_pre;
+  job_.frame_id = f.rf.frame_id;
+  job_.post_push = f.push_index;
+  last_taken_s_ = t;
+  ++taken_;
+  in_flight_ = true;
+  stage_.submit();
+}
+
+void ModulusStage::finish() {
+  if (in_flight_) {
+    collect();
+  }
+}
+
+const PublishedModulus* ModulusStage::latest() noexcept {
+  if (buffer_.has_new()) {
+    view_ = &buffer_.read();
+  }
+  return view_;
+}
+
+} // namespace palpa::runtime

@@ -1,0 +1,126 @@
+#pragma once
+/// @file
+/// The live Young's modulus stage (issue 15 item 3): the reconstruction of
+/// mechanics/modulus.hpp on its own thread (a StageWorker) at a lower rate
+/// than the imaging, fed by the published elastograms and the measured
+/// contact force at the time stamps of each pair's two frames, its map
+/// published to the haptic loop through a lock-free latest-value buffer
+/// (util::TripleBuffer).
+///
+/// Feeding. The stage is an ImagingObserver: on the imaging thread it sees
+/// every RF frame (it keeps their stamps by push order, to find the pair's
+/// pre frame) and every published elastogram. The forces come from the
+/// control loop's ForceHistory (force_history.hpp: written at 1 kHz by the
+/// control thread, read here lock-free) at the pre and post frames' stamps:
+/// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre). A published elastogram is
+/// taken when at least 1/rate_hz of frame time has passed since the last one
+/// taken and |ΔF| ≥ min_force_increment_N; the strain map is copied into the
+/// stage's input and the reconstruction starts.
+///
+/// Timing. Paced runs (`realtime`): a map is published at the first frame
+/// after its reconstruction finished; an elastogram due while the stage is
+/// still busy is dropped (counted), so the stage never holds up the imaging,
+/// and the control and haptic loops only ever read the latest-value buffer.
+/// Lock-step runs: a reconstruction is collected (waited for, on the imaging
+/// thread) at the first frame whose stamp is 1/rate_hz after its post frame,
+/// so the map reaches the haptic loop at a time that does not depend on the
+/// machine's speed (deterministic output); the rate is then rate_hz.
+///
+/// Threads: the imaging thread owns the stage (on_frame()); the control
+/// thread calls only latest() (the buffer's reader side). Statistics are
+/// read by the control thread while the imaging stage is idle (ordered by
+/// its hand-over). Not real-time on the imaging thread (copies a map per
+/// taken elastogram); the reconstruction allocates per forward solve
+/// (modulus.hpp).
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "palpa/io/image.hpp"
+#include "palpa/mechanics/modulus.hpp"
+#include "palpa/runtime/force_history.hpp"
+#include "palpa/runtime/imaging.hpp"
+#include "palpa/runtime/modulus_setup.hpp"
+#include "palpa/runtime/stage_worker.hpp"
+#include "palpa/util/triple_buffer.hpp"
+
+namespace palpa::runtime {
+
+/// One published modulus map (a slot of the latest-value buffer).
+struct PublishedModulus {
+  io::FloatMap modulus;     ///< E, Pa, on the strain grid (NaN where the strain was)
+  double timestamp_s = 0.0; ///< the pair's post frame
+  double pre_timestamp_s = 0.0;
+  double force_pre_N = 0.0;
+  double force_increment_N = 0.0;
+  std::uint64_t frame_id = 0;  ///< post frame
+  std::uint64_t post_push = 0; ///< push order of the post frame (imaging)
+  bool valid = false;          ///< false: never filled
+};
+
+class ModulusStage final : public ImagingObserver {
+public:
+  /// Allocates the reconstruction workspace and the buffer slots for maps on
+  /// the grid of `strain_template` from frames like `frame_template` (its
+  /// probe arc and aperture are the indenter's). Throws std::invalid_argument
+  /// on bad parameters.
+  ModulusStage(const ModulusSetup& setup, const io::RfFrame& frame_template,
+               const io::FloatMap& strain_template, const ForceHistory& forces, bool realtime);
+  ModulusStage(const ModulusStage&) = delete;
+  ModulusStage& operator=(const ModulusStage&) = delete;
+  ModulusStage(ModulusStage&&) = delete;
+  ModulusStage& operator=(ModulusStage&&) = delete;
+  ~ModulusStage() override = default;
+
+  /// Imaging thread: called with each map right after it is published (may
+  /// allocate, throw): e.g. the run folder's modulus snapshots.
+  void on_published(std::function<void(const PublishedModulus&)> f) { on_published_ = std::move(f); }
+
+  /// Imaging thread (ImagingObserver).
+  void on_frame(const ImagingFrame& f) override;
+  /// Imaging side, at the end of the run: waits for the reconstruction in
+  /// flight and publishes it; rethrows what it threw.
+  void finish();
+
+  /// Control thread: the latest published map (null before the first).
+  /// The map stays valid until the next call. Real-time safe.
+  [[nodiscard]] const PublishedModulus* latest() noexcept;
+
+  // Statistics (while the imaging stage is idle).
+  [[nodiscard]] int taken() const noexcept { return taken_; }
+  [[nodiscard]] int published() const noexcept { return published_; }
+  [[nodiscard]] int dropped_busy() const noexcept { return dropped_busy_; }
+  [[nodiscard]] int skipped_force() const noexcept { return skipped_force_; }
+  [[nodiscard]] int failed() const noexcept { return failed_; }
+  [[nodiscard]] double mean_ms_per_map() const noexcept;
+  [[nodiscard]] double first_published_s() const noexcept { return first_published_s_; }
+  [[nodiscard]] double last_published_s() const noexcept { return last_published_s_; }
+
+private:
+  void run();
+  void collect();
+
+  ModulusSetup setup_;
+  mechanics::ModulusParams params_;
+  const ForceHistory& forces_;
+  bool realtime_;
+  mechanics::ModulusWorkspace ws_;
+  std::vector<double> frame_stamps_; ///< by push order, ring
+  // Stage input (the stage's between submit and collect).
+  io::FloatMap strain_in_;
+  PublishedModulus job_{};
+  mechanics::ModulusStatus status_ = mechanics::ModulusStatus::ok;
+  double job_ms_ = 0.0;
+  bool in_flight_ = false;
+  double last_taken_s_ = -1e300;
+  util::TripleBuffer<PublishedModulus> buffer_;
+  std::function<void(const PublishedModulus&)> on_published_;
+  int taken_ = 0, published_ = 0, dropped_busy_ = 0, skipped_force_ = 0, failed_ = 0;
+  double ms_sum_ = 0.0;
+  double first_published_s_ = 0.0, last_published_s_ = 0.0;
+  const PublishedModulus* view_ = nullptr;
+  StageWorker stage_; ///< last: its thread starts once the rest is built
+};
+
+} // namespace palpa::runtime
