@@ -54,8 +54,10 @@ void true_modulus_map(const sim::Phantom& phantom, const sim::ProbeParams& probe
 }
 
 ModulusSnapshots::ModulusSnapshots(std::filesystem::path run_dir, const SessionConfig& cfg,
-                                   const io::RfFrame& /*frame_tpl*/, const io::FloatMap& strain_tpl)
-    : dir_(std::move(run_dir)), cfg_(cfg), ring_(256), truth_(strain_tpl) {
+                                   const io::RfFrame& frame_tpl, const io::FloatMap& strain_tpl,
+                                   const mechanics::ModulusParams& params)
+    : dir_(std::move(run_dir)), cfg_(cfg), ring_(256), truth_(strain_tpl), params_(params),
+      ws_(params, {frame_tpl.geometry, frame_tpl.lines}, strain_tpl), truth_strain_(strain_tpl) {
   std::filesystem::create_directories(dir_ / "modulus");
 }
 
@@ -85,6 +87,29 @@ void ModulusSnapshots::on_published(const PublishedModulus& m) {
     est[slot].push_back(e);
     tru[slot].push_back(truth_.data[k]);
   }
+  // The same pair from its true strain (same forces), if one FEM solution holds both frames.
+  const FrameTruth& pre = ring_[m.pre_push % ring_.size()];
+  std::vector<std::vector<double>> from_truth(n_inc + 1);
+  if (pre.solution && pre.solution == f.solution) {
+    const auto dofs = static_cast<Eigen::Index>(pre.solution->mesh.dofs());
+    if (!strain_ws_ || strain_ws_->u1.size() != dofs) {
+      strain_ws_ = std::make_unique<sim::StrainWorkspace>(static_cast<int>(dofs));
+    }
+    sim::axial_strain_map(*pre.solution, cfg_.world.probe, pre.ph_M_cp, pre.indentation_m, f.indentation_m,
+                          *strain_ws_, truth_strain_);
+    c.from_truth = mechanics::reconstruct(params_, ws_, truth_strain_, m.force_pre_N, m.force_increment_N) ==
+                   mechanics::ModulusStatus::ok;
+    for (std::size_t k = 0; c.from_truth && k < region_.size(); ++k) {
+      const float e = ws_.modulus.data[k];
+      if (region_[k] >= -1 && std::isfinite(e)) {
+        from_truth[static_cast<std::size_t>(region_[k] + 1)].push_back(e);
+      }
+    }
+  }
+  c.background_from_truth = median(from_truth[0]);
+  for (std::size_t i = 1; i <= n_inc; ++i) {
+    c.inclusion_from_truth.push_back(median(from_truth[i]));
+  }
   c.background_est = median(est[0]);
   c.background_true = median(tru[0]);
   for (std::size_t i = 1; i <= n_inc; ++i) {
@@ -113,6 +138,13 @@ void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, dou
       line += c.inclusion_pixels[i] > 0 ? fmt::format("; inclusion {} {} kPa (true {})", i + 1,
                                                       kpa(c.inclusion_est[i]), kpa(c.inclusion_true[i]))
                                         : fmt::format("; inclusion {} not imaged", i + 1);
+    }
+    if (c.from_truth) {
+      line += fmt::format("; the same pair from its true strain: background {} kPa",
+                          kpa(c.background_from_truth));
+      for (std::size_t i = 0; i < c.inclusion_from_truth.size(); ++i) {
+        line += fmt::format(", inclusion {} {}", i + 1, kpa(c.inclusion_from_truth[i]));
+      }
     }
     notes.push_back(line);
   }

@@ -7,7 +7,11 @@
 /// grid in RF pixels and layout: io/metaimage.hpp), beside the simulator's
 /// true modulus projected on the same grid, `..._truth.mhd`, and both are
 /// compared: the median estimate against the truth over the background and
-/// over each inclusion (the pixels whose true region it is).
+/// over each inclusion (the pixels whose true region it is). To tell the
+/// reconstruction's error from the strain estimate's, the same pair is also
+/// reconstructed from its true strain (sim::axial_strain_map, the same
+/// measured forces) when both frames share one FEM solution, and its medians
+/// are reported beside.
 ///
 /// Truth projection: the pixel (scan line u, sample v) of the map's post
 /// frame is the point at range R + v·c/(2 fs) on the line of angle
@@ -21,6 +25,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -40,6 +45,9 @@ struct ModulusComparison {
   double background_est = 0.0, background_true = 0.0;
   std::vector<double> inclusion_est, inclusion_true; ///< per inclusion of the phantom
   std::vector<int> inclusion_pixels;
+  bool from_truth = false; ///< the pair was also reconstructed from its true strain:
+  double background_from_truth = 0.0;
+  std::vector<double> inclusion_from_truth;
 };
 
 /// The true modulus (Pa, NaN outside the phantom) and the region index
@@ -50,8 +58,9 @@ void true_modulus_map(const sim::Phantom& phantom, const sim::ProbeParams& probe
 
 class ModulusSnapshots final {
 public:
+  /// `params`: the live stage's (ModulusStage::params()).
   ModulusSnapshots(std::filesystem::path run_dir, const SessionConfig& cfg, const io::RfFrame& frame_tpl,
-                   const io::FloatMap& strain_tpl);
+                   const io::FloatMap& strain_tpl, const mechanics::ModulusParams& params);
   /// The truth of the frame the imaging takes as push `push_index`.
   void taken(std::uint64_t push_index, const FrameTruth& f) { ring_[push_index % ring_.size()] = f; }
   /// A snapshot of the next map published (timeline time t, phase label).
@@ -73,6 +82,10 @@ private:
   std::vector<Request> pending_;
   io::FloatMap truth_;
   std::vector<int> region_;
+  mechanics::ModulusParams params_;
+  mechanics::ModulusWorkspace ws_; ///< the reconstruction from the true strain
+  io::FloatMap truth_strain_;
+  std::unique_ptr<sim::StrainWorkspace> strain_ws_;
   double clock0_ = 0.0;
 };
 

@@ -69,6 +69,7 @@ void ModulusStage::collect() {
   slot.force_increment_N = job_.force_increment_N;
   slot.frame_id = job_.frame_id;
   slot.post_push = job_.post_push;
+  slot.pre_push = job_.pre_push;
   slot.modulus.timestamp_s = job_.timestamp_s;
   slot.modulus.frame_id = job_.frame_id;
   slot.valid = true;
@@ -114,6 +115,7 @@ void ModulusStage::on_frame(const ImagingFrame& f) {
   job_.force_increment_N = f_post - f_pre;
   job_.frame_id = f.rf.frame_id;
   job_.post_push = f.push_index;
+  job_.pre_push = f.pre_push;
   last_taken_s_ = t;
   ++taken_;
   in_flight_ = true;

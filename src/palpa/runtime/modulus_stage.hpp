@@ -56,6 +56,7 @@ struct PublishedModulus {
   double force_increment_N = 0.0;
   std::uint64_t frame_id = 0;  ///< post frame
   std::uint64_t post_push = 0; ///< push order of the post frame (imaging)
+  std::uint64_t pre_push = 0;  ///< push order of the pre frame
   bool valid = false;          ///< false: never filled
 };
 
@@ -86,6 +87,9 @@ public:
   /// Control thread: the latest published map (null before the first).
   /// The map stays valid until the next call. Real-time safe.
   [[nodiscard]] const PublishedModulus* latest() noexcept;
+
+  /// The reconstruction's parameters (the indenter of the imaging probe).
+  [[nodiscard]] const mechanics::ModulusParams& params() const noexcept { return params_; }
 
   // Statistics (while the imaging stage is idle).
   [[nodiscard]] int taken() const noexcept { return taken_; }

@@ -760,7 +760,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   if (cfg.modulus.enabled) {
     modulus = std::make_unique<ModulusStage>(cfg.modulus, frame_tpl, strain_tpl, forces, opt.realtime);
     imaging.add_observer(*modulus);
-    modulus_snaps = std::make_unique<ModulusSnapshots>(opt.out_dir, cfg, frame_tpl, strain_tpl);
+    modulus_snaps =
+        std::make_unique<ModulusSnapshots>(opt.out_dir, cfg, frame_tpl, strain_tpl, modulus->params());
     modulus->on_published([&s = *modulus_snaps](const PublishedModulus& m) { s.on_published(m); });
   }
   std::unique_ptr<RfRecordingObserver> rf_rec;
