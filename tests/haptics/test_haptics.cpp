@@ -542,3 +542,23 @@ TEST(HapticRenderer, ModulusLawFadesWithoutAFreshModulusMap) {
   EXPECT_EQ(out.status, haptics::HapticStatus::stale_elastogram);
   EXPECT_EQ(out.fz_N, 0.0);
 }
+
+TEST(HapticRenderer, ModulusLawTickDoesNotAllocate) {
+  const io::FloatMap strain = test::linear_strain_map(0.01f);
+  const io::FloatMap soft = modulus_map(40e3, 0.0, 0.0);
+  const io::FloatMap stiff = modulus_map(160e3, 0.0, 0.0);
+  haptics::HapticRenderer r(haptics::RendererParams{}, modulus_law(), VirtualProbeParams{},
+                            GridGeometry::of(strain), 0.03);
+  r.start(32.0, 800.0);
+  double sink = 0.0;
+  const palpa::test::AllocationCounter counter;
+  for (int k = 0; k < 5000; ++k) {
+    const double t = 1e-3 * k;
+    haptics::Elastogram e{&strain, nullptr, 0.01, t, 1};
+    e.modulus = k % 500 < 250 ? &soft : &stiff;
+    e.modulus_timestamp_s = t;
+    sink += r.tick({t, 1e-3 * std::sin(t), 0.0, -0.005}, &e).fz_N;
+  }
+  EXPECT_EQ(counter.count(), 0u);
+  EXPECT_TRUE(std::isfinite(sink));
+}

@@ -154,7 +154,7 @@ std::string slurp(const fs::path& p) {
 
 } // namespace
 
-TEST(SessionModulus, HapticForceFromTheModulusMapHasNoDepthBiasAndRisesOverEveryInclusion) {
+TEST(SessionModulus, ModulusLawRisesOverEveryInclusionAndCutsTheStrainRatiosDepthBias) {
   const double duration = kHaptic0 + kHold * static_cast<double>(targets().size());
   const runtime::SessionConfig cfg =
       runtime::load_session_config(kScenario, {{"operator.teleoperation_button_s", "3.0"},
