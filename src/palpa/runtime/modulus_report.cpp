@@ -83,7 +83,8 @@ void ModulusSnapshots::on_published(const PublishedModulus& m) {
     if (region_[k] < -1 || !std::isfinite(e)) {
       continue;
     }
-    const auto slot = static_cast<std::size_t>(region_[k] + 1);
+    const int label = region_[k] + 1; // 0: background
+    const auto slot = static_cast<std::size_t>(label);
     est[slot].push_back(e);
     tru[slot].push_back(truth_.data[k]);
   }
@@ -101,8 +102,9 @@ void ModulusSnapshots::on_published(const PublishedModulus& m) {
                    mechanics::ModulusStatus::ok;
     for (std::size_t k = 0; c.from_truth && k < region_.size(); ++k) {
       const float e = ws_.modulus.data[k];
-      if (region_[k] >= -1 && std::isfinite(e)) {
-        from_truth[static_cast<std::size_t>(region_[k] + 1)].push_back(e);
+      const int label = region_[k] + 1;
+      if (label >= 0 && std::isfinite(e)) {
+        from_truth[static_cast<std::size_t>(label)].push_back(e);
       }
     }
   }

@@ -1,0 +1,140 @@
+// The live modulus stage on its thread: what it takes (one pair per
+// 1/rate_hz, the forces at the pair's frame stamps from the ForceHistory),
+// when it publishes (lock-step: 1/rate_hz after the post frame; paced: when
+// done, dropping what comes while it is busy), and that the force it passes
+// sets the map's scale (doubling the force doubles E, mechanics/modulus.hpp).
+// In palpa_threads_tests: scripts/tsan.sh runs it under ThreadSanitizer.
+#include <cmath>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "palpa/runtime/force_history.hpp"
+#include "palpa/runtime/modulus_stage.hpp"
+
+using namespace palpa;
+
+namespace {
+
+struct Rig {
+  io::RfFrame frame;
+  io::FloatMap strain;
+  runtime::ForceHistory forces{8192};
+
+  /// The paper's probe (128 lines, 5120 samples); a strain grid of 128 x 60
+  /// points every 80 samples from sample 125, 0.5 % compression everywhere;
+  /// the force F(t) = scale (5 + 2 t) N sampled at 1 kHz for 4 s.
+  explicit Rig(double scale) : frame(io::ProbeGeometry{}, 128, 64) {
+    frame.geometry.axial_resolution_m = 1.925e-5;
+    strain = io::FloatMap(frame.geometry, 128, 60);
+    strain.offset[1] = 125.0;
+    strain.spacing[1] = 80.0;
+    std::fill(strain.data.begin(), strain.data.end(), 0.005f);
+    for (int j = 0; j < 4000; ++j) {
+      const double t = 1e-3 * j;
+      forces.push(t, scale * (5.0 + 2.0 * t));
+    }
+  }
+  /// Frame k at 40 Hz (stamp 0.025 k), paired with frame k − 4.
+  void feed(runtime::ModulusStage& s, std::uint64_t k) {
+    frame.timestamp_s = 0.025 * static_cast<double>(k);
+    frame.frame_id = k + 1;
+    const runtime::ImagingFrame f{frame, k, k >= 4, k >= 4 ? k - 4 : 0, strain};
+    s.on_frame(f);
+  }
+};
+
+runtime::ModulusSetup setup() {
+  runtime::ModulusSetup m;
+  m.enabled = true;
+  m.rate_hz = 2.0;
+  m.params.iterations = 3; // cost: the test is about the stage, not the accuracy
+  return m;
+}
+
+} // namespace
+
+TEST(ModulusStage, LockStepTakesOnePairPerPeriodWithTheForcesAtItsFrameStamps) {
+  Rig rig(1.0);
+  runtime::ModulusStage stage(setup(), rig.frame, rig.strain, rig.forces, false);
+  std::vector<runtime::PublishedModulus> seen;
+  stage.on_published([&](const runtime::PublishedModulus& m) { seen.push_back(m); });
+  for (std::uint64_t k = 0; k < 70; ++k) { // 1.75 s of frames
+    rig.feed(stage, k);
+  }
+  stage.finish();
+  // Taken at frames 4 (t = 0.1 s), 24, 44, 64; each collected at the frame
+  // 0.5 s after its post frame (the last one by finish()).
+  ASSERT_EQ(stage.taken(), 4);
+  EXPECT_EQ(stage.published(), 4);
+  EXPECT_EQ(stage.dropped_busy(), 0);
+  EXPECT_EQ(stage.failed(), 0);
+  ASSERT_EQ(seen.size(), 4u);
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    const double t_post = 0.025 * static_cast<double>(4 + 20 * i);
+    const double t_pre = t_post - 0.1;
+    EXPECT_NEAR(seen[i].timestamp_s, t_post, 1e-12);
+    EXPECT_NEAR(seen[i].pre_timestamp_s, t_pre, 1e-12);
+    EXPECT_NEAR(seen[i].force_pre_N, 5.0 + 2.0 * t_pre, 1e-9);
+    EXPECT_NEAR(seen[i].force_increment_N, 0.2, 1e-9);
+  }
+  // The control thread's view: the last one.
+  const runtime::PublishedModulus* m = stage.latest();
+  ASSERT_NE(m, nullptr);
+  EXPECT_NEAR(m->timestamp_s, 0.025 * 64, 1e-12);
+  EXPECT_EQ(m->modulus.lines, rig.strain.lines);
+  EXPECT_EQ(m->modulus.samples, rig.strain.samples);
+}
+
+TEST(ModulusStage, TheMeasuredForceSetsTheScaleOfTheMap) {
+  // E is linear in the force: the same strain under twice the force (F_pre
+  // and ΔF) is twice the modulus everywhere: started from twice E_0, every
+  // iterate is twice the other's (the model's indentations, hence its
+  // strains and the update factors, are unchanged when E and F scale
+  // together), so the force the stage passes is the map's scale.
+  std::vector<float> maps[2];
+  for (const int s : {1, 2}) {
+    Rig rig(s);
+    runtime::ModulusSetup m = setup();
+    m.params.initial_modulus_pa *= s;
+    runtime::ModulusStage stage(m, rig.frame, rig.strain, rig.forces, false);
+    for (std::uint64_t k = 0; k < 5; ++k) {
+      rig.feed(stage, k);
+    }
+    stage.finish();
+    ASSERT_EQ(stage.published(), 1);
+    maps[s - 1] = stage.latest()->modulus.data;
+  }
+  int finite = 0;
+  for (std::size_t i = 0; i < maps[0].size(); ++i) {
+    if (std::isfinite(maps[0][i])) {
+      ++finite;
+      EXPECT_NEAR(maps[1][i] / maps[0][i], 2.0, 1e-4) << i;
+    }
+  }
+  EXPECT_GT(finite, static_cast<int>(maps[0].size() / 2));
+}
+
+TEST(ModulusStage, PacedItDropsWhatComesWhileBusyAndSkipsPairsWithoutForce) {
+  Rig rig(1.0);
+  runtime::ModulusStage stage(setup(), rig.frame, rig.strain, rig.forces, true);
+  // Frames as fast as the loop can feed them: a reconstruction takes far
+  // longer than this whole sequence, so every due pair after the first finds
+  // the stage busy.
+  for (std::uint64_t k = 0; k < 120; ++k) {
+    rig.feed(stage, k);
+  }
+  stage.finish();
+  EXPECT_GE(stage.taken(), 1);
+  EXPECT_EQ(stage.published() + stage.failed(), stage.taken());
+  EXPECT_GT(stage.dropped_busy(), 0);
+  // Beyond the sampled force (t > 4 s): no force, nothing taken.
+  runtime::ModulusStage late(setup(), rig.frame, rig.strain, rig.forces, true);
+  for (std::uint64_t k = 200; k < 230; ++k) {
+    rig.feed(late, k);
+  }
+  late.finish();
+  EXPECT_EQ(late.taken(), 0);
+  EXPECT_GT(late.skipped_force(), 0);
+  EXPECT_EQ(late.latest(), nullptr);
+}
