@@ -116,7 +116,8 @@ modulus:                    # live Young's modulus (issue 15; src/palpa/runtime/
   render_law: modulus       # haptic spring k = k_per_kPa * E_roi[kPa]; strain_ratio: the paper's relative strain
   k_per_kPa: 6.25           # N/m per kPa: 8-400 kPa onto the device's 50-2500 N/m (40 kPa background: 250 N/m)
   stale_after_s: 2.0        # an older modulus map is not rendered (the force fades)
-  min_force_increment_N: 0.05
+  min_force_increment_N: 0.1   # pairs whose force changed less are skipped (sensor noise 0.03 N per sample)
+  force_window_s: 0.01        # the force at a frame: mean of the samples within +-10 ms of its stamp
   elevation_contact_width_m: 0.02   # the transducer's footprint in elevation (E is proportional to 1/w)
 
 operator:

@@ -74,3 +74,18 @@ TEST(ForceHistory, AConcurrentReaderSeesOnlyTrueValues) {
   EXPECT_EQ(wrong, 0);
   EXPECT_GT(answered, 100);
 }
+
+TEST(ForceHistory, WindowMeanIsUnbiasedOnARampAndNeedsTheWholeWindow) {
+  // Stamps k/1024 s (exact in binary, so the window's ends are exact too).
+  ForceHistory h(4096);
+  for (int k = 0; k < 1024; ++k) {
+    const double t = k / 1024.0;
+    h.push(t, 5.0 + 2.0 * t + ((k % 2) != 0 ? 0.03 : -0.03)); // ramp + alternating noise
+  }
+  // ±10/1024 s around 0.5 s: samples 502..522 (21); the ramp's mean is its
+  // centre value, the alternating ±0.03 N averages to −0.03/21.
+  EXPECT_NEAR(h.mean(0.5, 10 / 1024.0), 5.0 + 2.0 * 0.5 - 0.03 / 21.0, 1e-12);
+  EXPECT_DOUBLE_EQ(h.mean(0.5, 0.0), h.at(0.5));
+  EXPECT_TRUE(std::isnan(h.mean(1015 / 1024.0, 10 / 1024.0))); // ends after the newest sample
+  EXPECT_TRUE(std::isnan(h.mean(5 / 1024.0, 10 / 1024.0)));    // starts before the oldest
+}

@@ -49,6 +49,8 @@ runtime::ModulusSetup setup() {
   m.enabled = true;
   m.rate_hz = 2.0;
   m.params.iterations = 3; // cost: the test is about the stage, not the accuracy
+  m.min_force_increment_N = 0.05;
+  m.force_window_s = 0.0; // the force interpolated at each stamp (the window mean: test_force_history)
   return m;
 }
 

@@ -189,7 +189,7 @@ TEST(SessionModulus, ModulusLawRisesOverEveryInclusionAndCutsTheStrainRatiosDept
   std::cout << "  background 6 cm / 2 cm: modulus law F " << bg_ratio << ", k " << k[1] / k[0]
             << "; strain-ratio law k " << ks[1] / ks[0] << "\n";
   // The bar is |F(6 cm) / F(2 cm) − 1| <= 15 %. With the strain
-  // estimated from RF it is not met today (1.37 on this run: the RF strain
+  // estimated from RF it is not met today (1.34 on this run: the RF strain
   // leaves the reconstructed background low near the probe, while the same
   // pairs reconstructed from their true strain are within 10 %, report.md);
   // asserted here: the modulus law removes most of the strain ratio's depth

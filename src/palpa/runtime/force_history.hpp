@@ -95,6 +95,51 @@ public:
     return f0 + w * (f1 - f0);
   }
 
+  /// Reader. The mean of the samples stamped in [t_s − half_window_s,
+  /// t_s + half_window_s] (a symmetric window: unbiased on a force ramp, and
+  /// n samples divide the sensor noise by √n); at(t_s) for a zero window. NaN
+  /// when the window is not wholly inside the samples held, or overtaken.
+  [[nodiscard]] double mean(double t_s, double half_window_s) const noexcept {
+    constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+    if (!(half_window_s > 0.0)) {
+      return at(t_s);
+    }
+    const std::uint64_t n = count_.load(std::memory_order_acquire);
+    const std::uint64_t held = std::min<std::uint64_t>(n, capacity_ - capacity_ / 8);
+    if (held < 2 || !std::isfinite(t_s)) {
+      return kNaN;
+    }
+    const std::uint64_t first = n - held;
+    const auto t_of = [this](std::uint64_t i) {
+      return t_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_relaxed);
+    };
+    const double lo_t = t_s - half_window_s, hi_t = t_s + half_window_s;
+    if (lo_t < t_of(first) || hi_t > t_of(n - 1)) {
+      return kNaN;
+    }
+    // First sample at or after lo_t.
+    std::uint64_t lo = first, hi = n - 1;
+    while (lo < hi) {
+      const std::uint64_t mid = lo + (hi - lo) / 2;
+      if (t_of(mid) < lo_t) {
+        lo = mid + 1;
+      } else {
+        hi = mid;
+      }
+    }
+    double sum = 0.0;
+    int count = 0;
+    for (std::uint64_t i = lo; i < n && t_of(i) <= hi_t; ++i) {
+      sum += f_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_relaxed);
+      ++count;
+    }
+    std::atomic_thread_fence(std::memory_order_acquire);
+    if (count == 0 || count_.load(std::memory_order_relaxed) - first >= capacity_) {
+      return kNaN;
+    }
+    return sum / count;
+  }
+
   [[nodiscard]] std::size_t capacity() const noexcept { return capacity_; }
 
 private:

@@ -72,6 +72,8 @@ void ModulusSnapshots::on_published(const PublishedModulus& m) {
   c.label = r.label;
   c.t_s = r.t;
   c.map_t_s = m.timestamp_s - clock0_;
+  c.force_pre_N = m.force_pre_N;
+  c.force_increment_N = m.force_increment_N;
   c.file = fmt::format("modulus/{}_t{:06.2f}.mhd", r.label, r.t);
   io::write(dir_ / c.file, m.modulus);
   true_modulus_map(cfg_.world.phantom, cfg_.world.probe, f.ph_M_cp, truth_, region_);
@@ -134,8 +136,10 @@ void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, dou
       stage.skipped_force(), stage.failed()));
   for (const ModulusComparison& c : snaps.comparisons) {
     std::string line = fmt::format(
-        "modulus vs truth, {} at t = {:.2f} s ({}, map of t = {:.2f} s): background {} kPa (true {})",
-        c.label, c.t_s, c.file, c.map_t_s, kpa(c.background_est), kpa(c.background_true));
+        "modulus vs truth, {} at t = {:.2f} s ({}, map of t = {:.2f} s, F_pre {:.2f} N, dF {:.3f} N): "
+        "background {} kPa (true {})",
+        c.label, c.t_s, c.file, c.map_t_s, c.force_pre_N, c.force_increment_N, kpa(c.background_est),
+        kpa(c.background_true));
     for (std::size_t i = 0; i < c.inclusion_est.size(); ++i) {
       line += c.inclusion_pixels[i] > 0 ? fmt::format("; inclusion {} {} kPa (true {})", i + 1,
                                                       kpa(c.inclusion_est[i]), kpa(c.inclusion_true[i]))

@@ -39,9 +39,10 @@ namespace palpa::runtime {
 /// Medians of one snapshot: estimate against truth per region, Pa (NaN: no pixel).
 struct ModulusComparison {
   std::string label;
-  double t_s = 0.0;     ///< requested (timeline) time
-  double map_t_s = 0.0; ///< the map's post frame, timeline time
-  std::string file;     ///< relative to the run folder
+  double t_s = 0.0;                                  ///< requested (timeline) time
+  double map_t_s = 0.0;                              ///< the map's post frame, timeline time
+  double force_pre_N = 0.0, force_increment_N = 0.0; ///< the pair's, as the stage took them
+  std::string file;                                  ///< relative to the run folder
   double background_est = 0.0, background_true = 0.0;
   std::vector<double> inclusion_est, inclusion_true; ///< per inclusion of the phantom
   std::vector<int> inclusion_pixels;

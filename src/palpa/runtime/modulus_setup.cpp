@@ -12,16 +12,18 @@ void ModulusSetup::validate() const {
           "a rate in (0, 40] maps/s");
   require(std::isfinite(min_force_increment_N) && min_force_increment_N > 0.0, "min_force_increment_N",
           min_force_increment_N, "a force > 0 N");
+  require(std::isfinite(force_window_s) && force_window_s >= 0.0 && force_window_s <= 0.5, "force_window_s",
+          force_window_s, "a half-width in [0, 0.5] s");
   require(std::isfinite(k_per_kPa) && k_per_kPa > 0.0, "k_per_kPa", k_per_kPa, "a gain > 0 N/m per kPa");
   require(std::isfinite(stale_after_s) && stale_after_s > 0.0, "stale_after_s", stale_after_s,
           "a time > 0 s");
 }
 
 void read_modulus(const io::YamlSection& top, ModulusSetup& m) {
-  const io::YamlSection s =
-      top.section("modulus", {"enabled", "rate_hz", "render_law", "k_per_kPa", "stale_after_s",
-                              "min_force_increment_N", "elevation_contact_width_m", "domain_half_width_m",
-                              "domain_depth_m", "element_size_m", "poisson_ratio", "iterations"});
+  const io::YamlSection s = top.section(
+      "modulus", {"enabled", "rate_hz", "render_law", "k_per_kPa", "stale_after_s", "min_force_increment_N",
+                  "force_window_s", "elevation_contact_width_m", "domain_half_width_m", "domain_depth_m",
+                  "element_size_m", "poisson_ratio", "iterations"});
   s.boolean("enabled", m.enabled);
   s.real("rate_hz", m.rate_hz, 0.0, 40.0, true);
   int law = static_cast<int>(m.render_law);
@@ -30,6 +32,7 @@ void read_modulus(const io::YamlSection& top, ModulusSetup& m) {
   s.real("k_per_kPa", m.k_per_kPa, 0.0, 1e3, true);
   s.real("stale_after_s", m.stale_after_s, 0.0, 60.0, true);
   s.real("min_force_increment_N", m.min_force_increment_N, 0.0, 10.0, true);
+  s.real("force_window_s", m.force_window_s, 0.0, 0.5);
   auto& p = m.params;
   s.real("elevation_contact_width_m", p.probe.elevation_contact_width_m, 0.0, 0.2, true);
   double half_width = 0.5 * (p.domain_x_max_m - p.domain_x_min_m);

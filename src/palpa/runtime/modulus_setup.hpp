@@ -6,7 +6,7 @@
 /// range-checked (io::ConfigError naming the file, key, value):
 ///
 ///   modulus:  enabled, rate_hz, render_law (strain_ratio | modulus),
-///             k_per_kPa, stale_after_s, min_force_increment_N,
+///             k_per_kPa, stale_after_s, min_force_increment_N, force_window_s,
 ///             elevation_contact_width_m, domain_half_width_m, domain_depth_m,
 ///             element_size_m, poisson_ratio, iterations
 
@@ -23,7 +23,12 @@ struct ModulusSetup {
   double rate_hz = 2.0;
   /// Pairs whose force changed by less than this between their frames are
   /// not reconstructed (the scale of E is ΔF: too small a ΔF is noise), N.
-  double min_force_increment_N = 0.05;
+  double min_force_increment_N = 0.1;
+  /// The force at a frame is the mean of the samples within ± this of its
+  /// stamp (20 samples at 1 kHz: the sensor's noise, 0.03 N per sample in
+  /// the paper scenario, falls ~4.5-fold; the palpation changes the force by
+  /// < 0.05 N in 10 ms), s; 0: interpolated at the stamp.
+  double force_window_s = 0.01;
   /// The renderer's law and its gain (haptics::StiffnessParams: law,
   /// k_per_kPa, modulus_stale_after_s); copied into the product's
   /// stiffness parameters by the session.

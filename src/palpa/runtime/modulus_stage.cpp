@@ -101,8 +101,8 @@ void ModulusStage::on_frame(const ImagingFrame& f) {
   }
   const double t_pre = f.push_index - f.pre_push < kStampRing ? frame_stamps_[f.pre_push % kStampRing]
                                                               : std::numeric_limits<double>::quiet_NaN();
-  const double f_pre = forces_.at(t_pre);
-  const double f_post = forces_.at(t);
+  const double f_pre = forces_.mean(t_pre, setup_.force_window_s);
+  const double f_post = forces_.mean(t, setup_.force_window_s);
   if (!(std::isfinite(f_pre) && std::isfinite(f_post)) ||
       !(std::abs(f_post - f_pre) >= setup_.min_force_increment_N)) {
     ++skipped_force_;

@@ -12,7 +12,8 @@
 /// pre frame) and every published elastogram. The forces come from the
 /// control loop's ForceHistory (force_history.hpp: written at 1 kHz by the
 /// control thread, read here lock-free) at the pre and post frames' stamps:
-/// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre). A published elastogram is
+/// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre), each the mean over
+/// ± force_window_s of the stamp. A published elastogram is
 /// taken when at least 1/rate_hz of frame time has passed since the last one
 /// taken and |ΔF| ≥ min_force_increment_N; the strain map is copied into the
 /// stage's input and the reconstruction starts.
