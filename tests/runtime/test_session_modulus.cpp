@@ -69,10 +69,10 @@ struct Measured {
 class RoiTour final : public runtime::SessionObserver, public runtime::OperatorPort, public hw::HapticDevice {
 public:
   explicit RoiTour(const runtime::SessionConfig& cfg)
-      : scripted_(cfg.timeline), timeline_(cfg.timeline), probe_(cfg.world.probe),
+      : scripted_(cfg.world.timeline), timeline_(cfg.world.timeline), probe_(cfg.world.scenario.probe),
         mid_(0.5 * (probe_.lines - 1)),
         dr_(probe_.sound_speed_m_per_s / (2.0 * probe_.sampling_frequency_hz)), u0_(mid_),
-        v0_(cfg.timeline.haptic_path.roi_start_depth_m / dr_), measured_(targets().size()) {}
+        v0_(cfg.world.timeline.haptic_path.roi_start_depth_m / dr_), measured_(targets().size()) {}
   runtime::OperatorPort* operator_port() noexcept override { return this; }
   hw::HapticDevice* haptic_device() noexcept override { return this; }
 
@@ -171,7 +171,7 @@ TEST(SessionModulus, ModulusLawRisesOverEveryInclusionAndCutsTheStrainRatiosDept
   o.out_dir = dir;
   o.figures = false;
   RoiTour tour(cfg);
-  o.observer = &tour;
+  o.observers = {&tour};
   (void)runtime::run_session(cfg, o);
 
   const auto& m = tour.measured();

@@ -76,9 +76,9 @@ void ModulusSnapshots::on_published(const PublishedModulus& m) {
   c.force_increment_N = m.force_increment_N;
   c.file = fmt::format("modulus/{}_t{:06.2f}.mhd", r.label, r.t);
   io::write(dir_ / c.file, m.modulus);
-  true_modulus_map(cfg_.world.phantom, cfg_.world.probe, f.ph_M_cp, truth_, region_);
+  true_modulus_map(cfg_.world.scenario.phantom, cfg_.world.scenario.probe, f.ph_M_cp, truth_, region_);
   io::write(dir_ / fmt::format("modulus/{}_t{:06.2f}_truth.mhd", r.label, r.t), truth_);
-  const std::size_t n_inc = cfg_.world.phantom.inclusions.size();
+  const std::size_t n_inc = cfg_.world.scenario.phantom.inclusions.size();
   std::vector<std::vector<double>> est(n_inc + 1), tru(n_inc + 1); // [0] background
   for (std::size_t k = 0; k < region_.size(); ++k) {
     const float e = m.modulus.data[k];
@@ -98,8 +98,8 @@ void ModulusSnapshots::on_published(const PublishedModulus& m) {
     if (!strain_ws_ || strain_ws_->u1.size() != dofs) {
       strain_ws_ = std::make_unique<sim::StrainWorkspace>(static_cast<int>(dofs));
     }
-    sim::axial_strain_map(*pre.solution, cfg_.world.probe, pre.ph_M_cp, pre.indentation_m, f.indentation_m,
-                          *strain_ws_, truth_strain_);
+    sim::axial_strain_map(*pre.solution, cfg_.world.scenario.probe, pre.ph_M_cp, pre.indentation_m,
+                          f.indentation_m, *strain_ws_, truth_strain_);
     c.from_truth = mechanics::reconstruct(params_, ws_, truth_strain_, m.force_pre_N, m.force_increment_N) ==
                    mechanics::ModulusStatus::ok;
     for (std::size_t k = 0; c.from_truth && k < region_.size(); ++k) {
