@@ -122,10 +122,14 @@ elasto:
   band_max_strain: 0.012
   history_frames: 16
 
-modulus:                    # live Young's modulus (issue 15; src/palpa/runtime/modulus_setup.hpp)
-  enabled: true             # reconstruction on its own thread; modulus/ maps beside their truth in the run folder
+# Live Young's modulus (issue 15; src/palpa/runtime/modulus_setup.hpp). Off by default:
+# on a 2-core machine the stage takes about one core at 2 maps/s, which a console
+# session at its defaults cannot spare (README "Quantitative elastography").
+# On: --set modulus.enabled=true --set modulus.render_law=modulus
+modulus:
+  enabled: false            # reconstruction on its own thread; modulus/ maps beside their truth in the run folder
   rate_hz: 2.0              # one pair reconstructed per 0.5 s of frames (lock-step: also the map's latency)
-  render_law: modulus       # haptic spring k = k_per_kPa * E_roi[kPa]; strain_ratio: the paper's relative strain
+  render_law: strain_ratio  # modulus: haptic spring k = k_per_kPa * E_roi[kPa]; strain_ratio: the strain ratio (DESIGN.md)
   k_per_kPa: 6.25           # N/m per kPa: 8-400 kPa onto the device's 50-2500 N/m (40 kPa background: 250 N/m)
   stale_after_s: 2.0        # an older modulus map is not rendered (the force fades)
   min_force_increment_N: 0.1   # pairs whose force changed less are skipped (sensor noise 0.03 N per sample)

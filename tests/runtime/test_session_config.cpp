@@ -296,12 +296,12 @@ TEST(SessionConfig, ModulusSectionIsReadAndRangeChecked) {
                                                {"modulus.k_per_kPa", "5"},
                                                {"modulus.elevation_contact_width_m", "0.015"},
                                                {"modulus.domain_half_width_m", "0.05"}});
-  EXPECT_EQ(c.modulus.render_law, haptics::RenderLaw::strain_ratio);
-  EXPECT_DOUBLE_EQ(c.modulus.rate_hz, 3.0);
-  EXPECT_DOUBLE_EQ(c.modulus.k_per_kPa, 5.0);
-  EXPECT_DOUBLE_EQ(c.modulus.params.probe.elevation_contact_width_m, 0.015);
-  EXPECT_DOUBLE_EQ(c.modulus.params.domain_x_min_m, -0.05);
-  EXPECT_DOUBLE_EQ(c.modulus.params.domain_x_max_m, 0.05);
+  EXPECT_EQ(c.product.modulus.render_law, haptics::RenderLaw::strain_ratio);
+  EXPECT_DOUBLE_EQ(c.product.modulus.rate_hz, 3.0);
+  EXPECT_DOUBLE_EQ(c.product.modulus.k_per_kPa, 5.0);
+  EXPECT_DOUBLE_EQ(c.product.modulus.params.probe.elevation_contact_width_m, 0.015);
+  EXPECT_DOUBLE_EQ(c.product.modulus.params.domain_x_min_m, -0.05);
+  EXPECT_DOUBLE_EQ(c.product.modulus.params.domain_x_max_m, 0.05);
   struct Case {
     const char* key;
     const char* value;
@@ -315,6 +315,8 @@ TEST(SessionConfig, ModulusSectionIsReadAndRangeChecked) {
            Case{"modulus.iterations", "0", "modulus.iterations"},
            Case{"modulus.enabled", "often", "modulus.enabled"},
            Case{"modulus.gain", "1", "modulus.gain"},
+           // The kPa law renders from the live map: without the stage it has none.
+           Case{"modulus.render_law", "modulus", "modulus.enabled: true"},
        }) {
     const std::string msg = with(k.key, k.value);
     EXPECT_NE(msg.find(k.expect), std::string::npos) << k.key << "=" << k.value << " -> '" << msg << "'";

@@ -162,9 +162,11 @@ TEST(SessionModulus, ModulusLawRisesOverEveryInclusionAndCutsTheStrainRatiosDept
                                                {"operator.haptic_button_s", "6.0"},
                                                {"operator.haptic_path.start_s", "7.0"},
                                                {"snapshots", "[5.0, 12.0]"},
-                                               {"session.duration_s", std::to_string(duration)}});
-  ASSERT_TRUE(cfg.modulus.enabled);
-  ASSERT_EQ(cfg.modulus.render_law, haptics::RenderLaw::modulus);
+                                               {"session.duration_s", std::to_string(duration)},
+                                               {"modulus.enabled", "true"},
+                                               {"modulus.render_law", "modulus"}});
+  ASSERT_TRUE(cfg.product.modulus.enabled);
+  ASSERT_EQ(cfg.product.modulus.render_law, haptics::RenderLaw::modulus);
   const fs::path dir = fs::temp_directory_path() / ("palpa-session-modulus-" + std::to_string(::getpid()));
   fs::remove_all(dir);
   runtime::SessionOptions o;

@@ -237,7 +237,7 @@ geometry::Matrix4 RobotSetup::s_M_cp() const {
 
 const std::vector<std::string>& product_sections() {
   static const std::vector<std::string> k = {"robot",   "calibration", "control",  "supervisor", "realtime",
-                                             "haptics", "elasto",      "recorder", "console"};
+                                             "haptics", "elasto",      "recorder", "console",  "modulus"};
   return k;
 }
 
@@ -249,6 +249,7 @@ void read_product_setup(const YamlSection& top, const std::filesystem::path& bas
   read_haptics(top, p);
   read_elasto(top, p);
   read_recorder_console(top, p);
+  read_modulus(top, p.modulus);
 }
 
 void ProductSetup::validate(const std::string& source) const {
@@ -263,6 +264,9 @@ void ProductSetup::validate(const std::string& source) const {
     fail_key(source, "elasto.band_min_strain", elasto.sequence.band_min_strain,
              "a value < elasto.band_max_strain");
   }
+  if (modulus.render_law == haptics::RenderLaw::modulus && !modulus.enabled) {
+    io::config_fail(source, "modulus.render_law", "modulus", "strain_ratio, or modulus.enabled: true (the law needs the live map)");
+  }
   if (robot.urdf.empty()) {
     io::config_fail(source, "robot.urdf", "(absent)", "the robot's URDF file");
   }
@@ -276,6 +280,7 @@ void ProductSetup::validate(const std::string& source) const {
     stiffness_estimator.validate();
     robot.dls.validate();
     recorder.validate();
+    modulus.validate();
   } catch (const std::invalid_argument& e) {
     throw io::ConfigError(source + ": " + e.what());
   }

@@ -40,6 +40,7 @@
 ///                (parabolic|cosine), pool_half_lines, max_displacement_m,
 ///                max_guided_steps, coarse_pass_lines, persistence_weight,
 ///                persistence_min_mean_strain
+///   modulus:     see modulus_setup.hpp (the live modulus stage, the renderer's law)
 ///   recorder:    log_period_s, queue_rows, idle_sleep_s, flush_period_s
 ///   console:     handler_timeout_s
 ///
@@ -58,6 +59,7 @@
 #include "palpa/haptics/renderer.hpp"
 #include "palpa/io/yaml_section.hpp"
 #include "palpa/kinematics/robot_kinematics.hpp"
+#include "palpa/runtime/modulus_setup.hpp"
 #include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/recorder.hpp"
 #include "palpa/runtime/supervisor.hpp"
@@ -124,6 +126,7 @@ struct ProductSetup {
   haptics::StiffnessParams stiffness{};
   haptics::VirtualProbeParams virtual_probe{};
   ElastoSetup elasto{};
+  ModulusSetup modulus{}; ///< the live Young's modulus stage and the renderer's law (modulus_setup.hpp)
   double log_period_s = 0.01; ///< telemetry row period (--log-every-tick: every tick)
   RecorderParams recorder{};
   ConsoleSetup console{};

@@ -75,9 +75,9 @@ ProductConfig product_config(const SessionConfig& cfg, const SimWorld& world,
   p.contact_threshold_N = cfg.product.contact_threshold_N;
   p.renderer = cfg.product.renderer;
   p.stiffness = cfg.product.stiffness;
-  p.stiffness.law = cfg.modulus.render_law; // the modulus: section (modulus_setup.hpp)
-  p.stiffness.k_per_kPa = cfg.modulus.k_per_kPa;
-  p.stiffness.modulus_stale_after_s = cfg.modulus.stale_after_s;
+  p.stiffness.law = cfg.product.modulus.render_law; // the modulus: section (modulus_setup.hpp)
+  p.stiffness.k_per_kPa = cfg.product.modulus.k_per_kPa;
+  p.stiffness.modulus_stale_after_s = cfg.product.modulus.stale_after_s;
   p.virtual_probe = cfg.product.virtual_probe;
   p.s_M_cp = world.s_M_cp();
   p.calibration = calib;
@@ -765,8 +765,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   ForceHistory forces;
   std::unique_ptr<ModulusStage> modulus;
   std::unique_ptr<ModulusSnapshots> modulus_snaps;
-  if (cfg.modulus.enabled) {
-    modulus = std::make_unique<ModulusStage>(cfg.modulus, frame_tpl, strain_tpl, forces, opt.realtime);
+  if (cfg.product.modulus.enabled) {
+    modulus = std::make_unique<ModulusStage>(cfg.product.modulus, frame_tpl, strain_tpl, forces, opt.realtime);
     imaging.add_observer(*modulus);
     modulus_snaps =
         std::make_unique<ModulusSnapshots>(opt.out_dir, cfg, frame_tpl, strain_tpl, modulus->params());

@@ -190,8 +190,8 @@ void fail_cfg(const SessionConfig& c, const std::string& key, double v, const st
 
 const std::vector<std::string>& session_sections() {
   static const std::vector<std::string> k = [] {
-    std::vector<std::string> v = {"session", "snapshots", "placement", "arm",    "sensor",
-                                  "hand",    "operator",  "faults",    "modulus"};
+    std::vector<std::string> v = {"session", "snapshots", "placement", "arm",
+                                  "sensor",  "hand",      "operator",  "faults"};
     v.insert(v.end(), product_sections().begin(), product_sections().end());
     return v;
   }();
@@ -275,7 +275,6 @@ SessionConfig parse_session_config(const std::string& yaml_text, const std::stri
   read_session(top, c);
   read_product_setup(top, base_dir, c.product);
   read_world(top, c.world);
-  read_modulus(top, c.modulus);
   read_operator(top, c.world.timeline);
   read_lists(top, c);
   if (!c.product.workspace_given) {

@@ -24,7 +24,6 @@
 ///                haptic_button_s, button_hold_s, haptic_path {start_s, side_m,
 ///                positions, positions_per_s, repetitions, push_depth_m,
 ///                push_ramp_s, roi_start_depth_m}, resets_s [operator reset presses, s]
-///   modulus:     see runtime/modulus_setup.hpp (the live modulus stage)
 ///   faults:      [{type, start_s, duration_s, magnitude}]
 ///
 /// Every key is optional and range-checked; an unknown key or a bad value
@@ -38,7 +37,6 @@
 
 #include "palpa/runtime/faults.hpp"
 #include "palpa/runtime/handler_script.hpp"
-#include "palpa/runtime/modulus_setup.hpp"
 #include "palpa/runtime/product_setup.hpp"
 #include "palpa/sim/scenario.hpp"
 #include "palpa/sim/simulated_force_sensor.hpp"
@@ -100,7 +98,6 @@ struct SessionConfig {
   std::vector<double> snapshot_times_s;
   ProductSetup product{};
   WorldSetup world{};
-  ModulusSetup modulus{}; ///< the live Young's modulus stage and the renderer's law (modulus_setup.hpp)
 
   /// Handler stop times (segment ends) for the convergence metric.
   [[nodiscard]] std::vector<double> handler_stops_s() const;
