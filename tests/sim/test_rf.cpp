@@ -468,6 +468,48 @@ TEST(Rf, ScatterersFollowTheProbeInElevationAndStayTheSameTissue) {
   EXPECT_EQ(c1.amplitude, c2.amplitude);
 }
 
+// The field path skips the elevation sub-slabs of a cell that its beam
+// cannot reach. Against the explicit list of the same cells' scatterers,
+// which has no such culling (every scatterer of the reached cells goes
+// through the kernel): the same frame but for the float summation order,
+// with the probe off the cell grid in elevation (partial edge cells),
+// indented into the deformed phantom, and tilted out of the plane.
+TEST(Rf, SubSlabCullingDropsOnlyScatterersOutsideTheBeam) {
+  const Scenario sc = small_scenario();
+  ContactSolution s;
+  solve_contact(sc.phantom, sc.probe, sc.fem, probe_at(0.0, 0.0), s);
+  RfSimulator field(sc);
+  RfSimulator listed(sc);
+  Scatterers all;
+  for (int c = -12; c < 12; ++c) {
+    const Scatterers cell = field.cell_scatterers(c);
+    for (std::size_t i = 0; i < cell.size(); ++i) {
+      all.push_back(Eigen::Vector3d(cell.x_m[i], cell.y_m[i], cell.z_m[i]), cell.amplitude[i]);
+    }
+  }
+  listed.set_scatterers(all);
+  Eigen::Isometry3d tilted = probe_at(0.0, 0.003, -0.0013);
+  tilted.linear() = Eigen::AngleAxisd(0.05, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  for (const Eigen::Isometry3d& pose : {probe_at(0.0, 0.002, 0.00037), tilted}) {
+    const io::RfFrame a = synth(field, pose, s);
+    const std::size_t culled = field.last_frame_scatterers();
+    const io::RfFrame b = synth(listed, pose, s);
+    EXPECT_LT(culled, listed.last_frame_scatterers()); // the culling did skip scatterers
+    double ab = 0.0, aa = 0.0, bb = 0.0;
+    int worst = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      ab += static_cast<double>(a.data[i]) * b.data[i];
+      aa += static_cast<double>(a.data[i]) * a.data[i];
+      bb += static_cast<double>(b.data[i]) * b.data[i];
+      worst = std::max(worst, std::abs(a.data[i] - b.data[i]));
+    }
+    std::printf("sub-slab culling: %zu of %zu scatterers, correlation %.7f, largest difference %d counts\n",
+                culled, listed.last_frame_scatterers(), ab / std::sqrt(aa * bb), worst);
+    EXPECT_GT(ab / std::sqrt(aa * bb), 0.999999);
+    EXPECT_LE(worst, 2); // int16 rounding of sums taken in another order
+  }
+}
+
 TEST(Rf, SynthesisDoesNotAllocate) {
   const Scenario sc = small_scenario();
   ContactSolution s;

@@ -435,7 +435,7 @@ void RfSimulator::plan_field() {
   slot_cell_.assign(static_cast<std::size_t>(slots_), std::numeric_limits<int>::min());
   slot_count_.assign(static_cast<std::size_t>(slots_), 0);
   slot_stamp_.assign(static_cast<std::size_t>(slots_), 0);
-  frame_slots_.assign(static_cast<std::size_t>(slots_), 0);
+  slot_sub_.assign(static_cast<std::size_t>(slots_) * (kSubSlabs + 1), 0);
   sort_key_.assign(static_cast<std::size_t>(slot_capacity_), 0.0);
   sort_index_.assign(static_cast<std::size_t>(slot_capacity_), 0);
   sort_tmp_.assign(static_cast<std::size_t>(slot_capacity_), 0.0f);
@@ -483,7 +483,13 @@ void RfSimulator::realise_cell(int cell, int slot) noexcept {
     pool_z_[at] = static_cast<float>(p_ph.z());
     pool_a_[at] = static_cast<float>(a * ampl);
     // Sort key: scan line, then range, so a frame walks memory in order.
-    sort_key_[static_cast<std::size_t>(n)] = std::floor(th / pr.line_pitch_rad) * 10.0 + r;
+    // Sort key: elevation sub-slab, then scan line, then range, so a frame
+    // can skip the sub-slabs its beam does not reach and walks memory in
+    // order (|floor(θ / pitch) 10 + r| < kSubSlabKey / 2).
+    const double sub = std::clamp(std::floor((p_pl.z() / kElevationCell_m - cell) * kSubSlabs), 0.0,
+                                  static_cast<double>(kSubSlabs - 1));
+    sort_key_[static_cast<std::size_t>(n)] =
+        sub * kSubSlabKey + std::floor(th / pr.line_pitch_rad) * 10.0 + r;
     sort_index_[static_cast<std::size_t>(n)] = static_cast<std::uint32_t>(n);
     ++n;
   }
@@ -497,6 +503,14 @@ void RfSimulator::realise_cell(int cell, int slot) noexcept {
     }
     std::copy_n(sort_tmp_.begin(), n, v->begin() + static_cast<std::ptrdiff_t>(base));
   }
+  // Sub-slab starts of the sorted cell.
+  int* starts = slot_sub_.data() + static_cast<std::size_t>(slot) * (kSubSlabs + 1);
+  std::fill_n(starts, kSubSlabs + 1, 0);
+  for (int i = 0; i < n; ++i) {
+    const double key = sort_key_[sort_index_[static_cast<std::size_t>(i)]];
+    ++starts[static_cast<int>(std::floor(key / kSubSlabKey + 0.5)) + 1];
+  }
+  std::partial_sum(starts, starts + kSubSlabs + 1, starts);
   slot_cell_[static_cast<std::size_t>(slot)] = cell;
   slot_count_[static_cast<std::size_t>(slot)] = n;
   ++cells_realised_;
@@ -822,11 +836,23 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
       c_lo += extra / 2;
       c_hi = c_lo + slots_;
     }
+    // Within a cell, only the elevation sub-slabs that overlap the reach
+    // [z_lo - margin, z_hi + margin] (their scatterers are the only ones
+    // the beam weighs; the others would add zeros).
+    const double sub_m = kElevationCell_m / kSubSlabs;
     for (int c = c_lo; c < c_hi; ++c) {
       const int slot = slot_for(c);
-      const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_);
+      const double z0 = c * kElevationCell_m;
+      constexpr double slack = 1e-6; // sub-slabs, against round-off at a boundary
+      const int s_lo =
+          std::clamp(static_cast<int>(std::floor((z_lo - margin - z0) / sub_m - slack)), 0, kSubSlabs);
+      const int s_hi =
+          std::clamp(static_cast<int>(std::floor((z_hi + margin - z0) / sub_m + slack)) + 1, s_lo, kSubSlabs);
+      const int* starts = slot_sub_.data() + static_cast<std::size_t>(slot) * (kSubSlabs + 1);
+      const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_) +
+                               static_cast<std::size_t>(starts[s_lo]);
       process(pool_x_.data() + base, pool_y_.data() + base, pool_z_.data() + base, pool_a_.data() + base,
-              static_cast<std::size_t>(slot_count_[static_cast<std::size_t>(slot)]));
+              static_cast<std::size_t>(starts[s_hi] - starts[s_lo]));
     }
   }
   last_frame_scatterers_ = processed;

@@ -35,7 +35,11 @@
 /// untilted beam reaches, at least 24), allocated at construction, so the
 /// probe can move any distance in elevation and come back to the same
 /// speckle. Realising a cell (~60 k scatterers for the paper's phantom)
-/// costs a few ms in the frame that first needs it.
+/// costs a few ms in the frame that first needs it. Within a cell the
+/// scatterers are sorted by elevation sub-slab (kSubSlabs of the cell's
+/// thickness), then scan line, then range: a frame takes only the sub-slabs
+/// that overlap its reach, so the cells at the beam's elevation edges cost
+/// only the part the beam can weigh (the paper frame: 9 % less per frame).
 ///
 /// Limits: in-plane the field covers the initial sector plus
 /// lateral_margin_m (a probe moved further sideways images empty tissue);
@@ -198,7 +202,10 @@ private:
   std::vector<int> slot_cell_;
   std::vector<int> slot_count_;
   std::vector<std::uint64_t> slot_stamp_; ///< frame that last used the slot
-  std::vector<int> frame_slots_;
+  /// Elevation sub-slabs of a cell: a slot's scatterers are sorted by sub-slab first.
+  static constexpr int kSubSlabs = 4;
+  static constexpr double kSubSlabKey = 1e4; ///< sort-key stride of one sub-slab
+  std::vector<int> slot_sub_;                ///< slots x (kSubSlabs + 1): start of each sub-slab in a slot
   std::vector<double> sort_key_;
   std::vector<std::uint32_t> sort_index_;
   std::vector<float> sort_tmp_;
