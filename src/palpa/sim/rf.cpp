@@ -844,15 +844,15 @@ bool RfSimulator::synthesize(const ContactSolution& solution, const Eigen::Isome
       const int slot = slot_for(c);
       const double z0 = c * kElevationCell_m;
       constexpr double slack = 1e-6; // sub-slabs, against round-off at a boundary
-      const int s_lo =
+      const int sub_lo =
           std::clamp(static_cast<int>(std::floor((z_lo - margin - z0) / sub_m - slack)), 0, kSubSlabs);
-      const int s_hi =
-          std::clamp(static_cast<int>(std::floor((z_hi + margin - z0) / sub_m + slack)) + 1, s_lo, kSubSlabs);
+      const int sub_hi = std::clamp(static_cast<int>(std::floor((z_hi + margin - z0) / sub_m + slack)) + 1,
+                                    sub_lo, kSubSlabs);
       const int* starts = slot_sub_.data() + static_cast<std::size_t>(slot) * (kSubSlabs + 1);
       const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_) +
-                               static_cast<std::size_t>(starts[s_lo]);
+                               static_cast<std::size_t>(starts[sub_lo]);
       process(pool_x_.data() + base, pool_y_.data() + base, pool_z_.data() + base, pool_a_.data() + base,
-              static_cast<std::size_t>(starts[s_hi] - starts[s_lo]));
+              static_cast<std::size_t>(starts[sub_hi] - starts[sub_lo]));
     }
   }
   last_frame_scatterers_ = processed;
