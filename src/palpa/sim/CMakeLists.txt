@@ -6,13 +6,7 @@ palpa_add_library(sim
   DEPS palpa::util palpa::mechanics palpa::hw palpa::kinematics palpa::geometry palpa::io Eigen3::Eigen yaml-cpp fmt::fmt)
 # The per-scatterer loop of rf.cpp vectorises only without errno on sqrt and
 # without FP-trap semantics on float->int conversions (no traps are enabled).
-set(_palpa_rf_options -fno-math-errno -fno-trapping-math)
-# GCC's generic tuning builds the displacement lookup's gathers from scalar
-# loads; hardware gathers are 3 % faster per frame (bench_sim BM_RfFramePaper).
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  list(APPEND _palpa_rf_options -mtune-ctrl=use_gather)
-endif()
-set_source_files_properties(rf.cpp PROPERTIES COMPILE_OPTIONS "${_palpa_rf_options}")
+set_source_files_properties(rf.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 # ThreadSanitizer: rf.cpp has target_clones, see src/palpa/elasto/CMakeLists.txt.
 if(PALPA_SANITIZE MATCHES "thread")
   set_property(SOURCE rf.cpp APPEND PROPERTY COMPILE_OPTIONS --param=tsan-instrument-func-entry-exit=0)

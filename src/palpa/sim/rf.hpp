@@ -39,7 +39,8 @@
 /// scatterers are sorted by elevation sub-slab (kSubSlabs of the cell's
 /// thickness), then scan line, then range: a frame takes only the sub-slabs
 /// that overlap its reach, so the cells at the beam's elevation edges cost
-/// only the part the beam can weigh (the paper frame: 9 % less per frame).
+/// only the part the beam can weigh (the paper frame: 15 % fewer scatterers,
+/// about 13 % less time, bench_sim BM_RfFramePaper).
 ///
 /// Limits: in-plane the field covers the initial sector plus
 /// lateral_margin_m (a probe moved further sideways images empty tissue);
