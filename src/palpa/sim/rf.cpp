@@ -482,7 +482,6 @@ void RfSimulator::realise_cell(int cell, int slot) noexcept {
     pool_y_[at] = static_cast<float>(p_ph.y());
     pool_z_[at] = static_cast<float>(p_ph.z());
     pool_a_[at] = static_cast<float>(a * ampl);
-    // Sort key: scan line, then range, so a frame walks memory in order.
     // Sort key: elevation sub-slab, then scan line, then range, so a frame
     // can skip the sub-slabs its beam does not reach and walks memory in
     // order (|floor(θ / pitch) 10 + r| < kSubSlabKey / 2).
