@@ -109,10 +109,11 @@ void Ros2Observer::on_end(std::vector<std::string>& notes) {
   if (!wrench_) {
     return;
   }
-  notes.push_back(fmt::format("ROS 2: /palpa/wrench {} written, {} dropped; /palpa/probe_pose {} written, {} dropped; "
-                              "/palpa/haptic_force {} written; /palpa/mode {} written",
-                              wrench_->written(), wrench_->dropped(), pose_->written(), pose_->dropped(),
-                              haptic_->written(), mode_->written()));
+  notes.push_back(
+      fmt::format("ROS 2: /palpa/wrench {} written, {} dropped; /palpa/probe_pose {} written, {} dropped; "
+                  "/palpa/haptic_force {} written; /palpa/mode {} written",
+                  wrench_->written(), wrench_->dropped(), pose_->written(), pose_->dropped(),
+                  haptic_->written(), mode_->written()));
 }
 
 } // namespace palpa::apps

@@ -29,11 +29,11 @@ namespace palpa::apps {
 
 struct Ros2ObserverParams {
   transport::ros2::DomainParams domain{};
-  double rate_hz = 100.0;                 ///< (0, 1000]: every n-th 1 kHz tick
-  std::string base_frame = "base_link";   ///< frame_id of the pose (the robot base)
-  std::string probe_frame = "probe";      ///< frame_id of the contact wrench
-  std::string handler_frame = "handler";  ///< frame_id of the haptic force
-  void validate() const;                  ///< throws std::invalid_argument naming the field
+  double rate_hz = 100.0;                ///< (0, 1000]: every n-th 1 kHz tick
+  std::string base_frame = "base_link";  ///< frame_id of the pose (the robot base)
+  std::string probe_frame = "probe";     ///< frame_id of the contact wrench
+  std::string handler_frame = "handler"; ///< frame_id of the haptic force
+  void validate() const;                 ///< throws std::invalid_argument naming the field
 };
 
 class Ros2Observer final : public runtime::SessionObserver {

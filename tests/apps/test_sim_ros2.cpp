@@ -24,18 +24,17 @@ constexpr int kDomain = 178; // this test's own DDS domain (ports) on 127.0.0.1
 
 TEST(SimRos2, AFastDdsPeerReceivesThePoseAndTheContactWrench) {
   fd::Peer peer(kDomain);
-  auto& wrench = peer.subscribe<fd::WrenchStamped>("rt/palpa/wrench", "geometry_msgs::msg::dds_::WrenchStamped_",
-                                                   fd::Reliability::best_effort, 5);
-  auto& pose = peer.subscribe<fd::PoseStamped>("rt/palpa/probe_pose", "geometry_msgs::msg::dds_::PoseStamped_",
-                                               fd::Reliability::best_effort, 5);
+  auto& wrench = peer.subscribe<fd::WrenchStamped>(
+      "rt/palpa/wrench", "geometry_msgs::msg::dds_::WrenchStamped_", fd::Reliability::best_effort, 5);
+  auto& pose = peer.subscribe<fd::PoseStamped>(
+      "rt/palpa/probe_pose", "geometry_msgs::msg::dds_::PoseStamped_", fd::Reliability::best_effort, 5);
   const test::TempDir d("sim-ros2");
   // 6 s paced in real time at 100 Hz: the approach, contact, the force ramp
   // to F0 = 5 N and the start of the oscillation.
-  const auto r = test::run_palpa_env("ROS_DOMAIN_ID=" + std::to_string(kDomain) +
-                                         " ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST",
-                                     "sim --scenario " + kScenario +
-                                         " --duration 6 --realtime --no-figures --ros2 --ros2-rate 100 --out " +
-                                         (d.path() / "run").string());
+  const auto r = test::run_palpa_env(
+      "ROS_DOMAIN_ID=" + std::to_string(kDomain) + " ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST",
+      "sim --scenario " + kScenario + " --duration 6 --realtime --no-figures --ros2 --ros2-rate 100 --out " +
+          (d.path() / "run").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("ROS 2 topics"), std::string::npos) << r.output;
   const auto w = wrench.samples();

@@ -6,8 +6,7 @@
 // that Eq. (18) takes the ROI over background at 2 cm and at 6 cm below the
 // apex and over each inclusion, 1.5 s each. The issue's bar: the force
 // rendered with the modulus law over background agrees within 15 % at both
-// depths and is higher over every inclusion; the second part is asserted,
-// the first is printed and bounded (see below: not met with RF strain). The
+// depths and is higher over every inclusion; both are asserted. The
 // strain-ratio law's target at the same ROIs is printed beside (the depth
 // bias the issue is about). The run folder's modulus/ maps and truths and
 // the report's lines are checked too.
@@ -190,15 +189,11 @@ TEST(SessionModulus, ModulusLawRisesOverEveryInclusionAndCutsTheStrainRatiosDept
   const double bg_ratio = f[1] / f[0];
   std::cout << "  background 6 cm / 2 cm: modulus law F " << bg_ratio << ", k " << k[1] / k[0]
             << "; strain-ratio law k " << ks[1] / ks[0] << "\n";
-  // The issue's bar is |F(6 cm) / F(2 cm) − 1| <= 15 %. With the strain
-  // estimated from RF it is not met today (1.34 on this run: the RF strain
-  // leaves the reconstructed background low near the probe, while the same
-  // pairs reconstructed from their true strain are within 10 %, report.md);
-  // asserted here: the modulus law removes most of the strain ratio's depth
-  // bias, and the shallow and deep background agree within a factor 1.5.
+  // The issue's bar: |F(6 cm) / F(2 cm) − 1| <= 15 % (same push), where the
+  // strain-ratio law gives more than twice the force at 6 cm.
   const double strain_ratio = ks[1] / ks[0];
-  EXPECT_LT(std::abs(std::log(bg_ratio)), 0.5 * std::abs(std::log(strain_ratio)));
-  EXPECT_LT(std::abs(std::log(bg_ratio)), std::log(1.5));
+  EXPECT_LT(std::abs(bg_ratio - 1.0), 0.15);
+  EXPECT_GT(strain_ratio, 1.5); // the depth bias the kPa law removes is there
   for (std::size_t i = 2; i < m.size(); ++i) {
     EXPECT_GT(f[i], std::max(f[0], f[1])) << targets()[i].name;
   }

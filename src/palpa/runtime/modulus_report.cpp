@@ -58,6 +58,9 @@ ModulusSnapshots::ModulusSnapshots(std::filesystem::path run_dir, const SessionC
                                    const mechanics::ModulusParams& params)
     : dir_(std::move(run_dir)), cfg_(cfg), ring_(256), truth_(strain_tpl), params_(params),
       ws_(params, {frame_tpl.geometry, frame_tpl.lines}, strain_tpl), truth_strain_(strain_tpl) {
+  // The simulator's true strain maps are per reference length at material
+  // points (sim::axial_strain_map), not of the deformed tissue as imaged.
+  params_.deformed_configuration = false;
   std::filesystem::create_directories(dir_ / "modulus");
 }
 

@@ -237,7 +237,7 @@ geometry::Matrix4 RobotSetup::s_M_cp() const {
 
 const std::vector<std::string>& product_sections() {
   static const std::vector<std::string> k = {"robot",   "calibration", "control",  "supervisor", "realtime",
-                                             "haptics", "elasto",      "recorder", "console",  "modulus"};
+                                             "haptics", "elasto",      "recorder", "console",    "modulus"};
   return k;
 }
 
@@ -265,7 +265,8 @@ void ProductSetup::validate(const std::string& source) const {
              "a value < elasto.band_max_strain");
   }
   if (modulus.render_law == haptics::RenderLaw::modulus && !modulus.enabled) {
-    io::config_fail(source, "modulus.render_law", "modulus", "strain_ratio, or modulus.enabled: true (the law needs the live map)");
+    io::config_fail(source, "modulus.render_law", "modulus",
+                    "strain_ratio, or modulus.enabled: true (the law needs the live map)");
   }
   if (robot.urdf.empty()) {
     io::config_fail(source, "robot.urdf", "(absent)", "the robot's URDF file");

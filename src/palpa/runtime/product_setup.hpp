@@ -126,7 +126,7 @@ struct ProductSetup {
   haptics::StiffnessParams stiffness{};
   haptics::VirtualProbeParams virtual_probe{};
   ElastoSetup elasto{};
-  ModulusSetup modulus{}; ///< the live Young's modulus stage and the renderer's law (modulus_setup.hpp)
+  ModulusSetup modulus{};     ///< the live Young's modulus stage and the renderer's law (modulus_setup.hpp)
   double log_period_s = 0.01; ///< telemetry row period (--log-every-tick: every tick)
   RecorderParams recorder{};
   ConsoleSetup console{};

@@ -766,7 +766,8 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   std::unique_ptr<ModulusStage> modulus;
   std::unique_ptr<ModulusSnapshots> modulus_snaps;
   if (cfg.product.modulus.enabled) {
-    modulus = std::make_unique<ModulusStage>(cfg.product.modulus, frame_tpl, strain_tpl, forces, opt.realtime);
+    modulus =
+        std::make_unique<ModulusStage>(cfg.product.modulus, frame_tpl, strain_tpl, forces, opt.realtime);
     imaging.add_observer(*modulus);
     modulus_snaps =
         std::make_unique<ModulusSnapshots>(opt.out_dir, cfg, frame_tpl, strain_tpl, modulus->params());
