@@ -45,13 +45,14 @@ else
 fi
 t_build=$((SECONDS - t_start))
 
-# Left to the Release build: the two long closed-loop runs (SessionRun.*, a
-# 16 s run and the determinism check, 10 min under ASan). The same session
+# Left to the Release build: the long closed-loop runs (SessionRun.*, a 16 s
+# run and the determinism check, 10 min under ASan; SessionModulus.*, a 14 s
+# run with the modulus stage, whose code runs here in ModulusStage.*). The same session
 # code runs here in the ten fault-injection sessions (FaultInjection.*), the
 # threaded session and the CLI tests. The web console's tests (JavaScript,
 # and a real-time browser test that an ASan build cannot pace) are also the
 # Release build's; the console server's own tests run here.
-asan_exclude='^SessionRun\.'
+asan_exclude='^SessionRun\.|^SessionModulus\.'
 t_start=$SECONDS
 if [[ "$mode" == all ]]; then
   (

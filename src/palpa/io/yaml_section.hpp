@@ -64,6 +64,17 @@ public:
              double lo, double hi) const;
   /// One of `choices`; returns its index (out untouched if absent).
   void choice(const char* name, int& out, std::initializer_list<const char*> choices) const;
+  /// A params struct's own check (`p.validate()`, which throws
+  /// std::invalid_argument naming its field), as a ConfigError naming this
+  /// section's file.
+  template <class Params>
+  void validate(const Params& p) const {
+    try {
+      p.validate();
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(source_ + ": " + e.what());
+    }
+  }
 
 private:
   void check_keys(const std::vector<std::string>& keys) const;

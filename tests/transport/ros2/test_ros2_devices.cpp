@@ -51,6 +51,16 @@ bool poll(Read read, Send send, double timeout_s = 10.0) {
       timeout_s);
 }
 
+/// poll() sends repeatedly, so samples may still be in flight when it
+/// returns; a staleness check must start after the last of them arrived
+/// (arrival is stamped by the read that first sees it). Waits for them, then
+/// reads once more at `now_s` so that every one is stamped then.
+template <class Read>
+void settle(Read read) {
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  (void)read();
+}
+
 const std::vector<std::string> kUrJoints = {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
                                             "wrist_1_joint",      "wrist_2_joint",       "wrist_3_joint"};
 
@@ -108,6 +118,7 @@ TEST(Ros2ForceSensor, FreshStaleNaNAndWrongFrame) {
     EXPECT_EQ(w.w(i), m.w[i]) << i;
   }
   EXPECT_EQ(w.t_s, t0); // arrival on the caller's clock
+  settle([&] { return sensor.read(t0, w); });
   // Nothing new for longer than stale_after_s: stale (with the last data).
   EXPECT_EQ(sensor.read(t0 + 0.004, w), hw::Status::ok);
   EXPECT_EQ(sensor.read(t0 + 0.006, w), hw::Status::stale);
@@ -192,6 +203,7 @@ TEST(Ros2Robot, JointStatesGiveTheChainStateAndTheCommandFollowsTheTwist) {
             1e-8);
 
   // No new /joint_states: stale, and the command becomes zero velocities.
+  settle([&] { return robot.read(t0, s); });
   EXPECT_EQ(robot.read(t0 + p.stale_after_s + 1e-3, s), hw::Status::stale);
   const std::size_t before = cmd_in.size();
   EXPECT_EQ(robot.write(t0 + p.stale_after_s + 1e-3, v), hw::Status::stale);
@@ -327,6 +339,7 @@ TEST(Ros2Haptic, PoseButtonsInForceOut) {
   const Eigen::Matrix3d b_R_h = h.b_M_h.topLeftCorner<3, 3>();
   EXPECT_TRUE(b_R_h.isApprox(rot.toRotationMatrix(), 1e-12));
   EXPECT_EQ(h.b_M_h(0, 3), 0.01);
+  settle([&] { return dev.read(5.0, h); });
   EXPECT_EQ(dev.read(5.0 + 0.099, h), hw::Status::ok);
   EXPECT_EQ(dev.read(5.0 + 0.101, h), hw::Status::stale);
 

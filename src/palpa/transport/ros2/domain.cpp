@@ -153,11 +153,7 @@ DomainParams DomainParams::from_yaml(const io::YamlSection& s, const DomainParam
   s.text("interface_address", p.interface_address);
   s.boolean("allow_multicast", p.allow_multicast);
   s.integer("max_participant_index", p.max_participant_index, 0, kMaxParticipantIndex);
-  try {
-    p.validate();
-  } catch (const std::invalid_argument& e) {
-    throw io::ConfigError(s.source() + ": " + e.what());
-  }
+  s.validate(p);
   return p;
 }
 

@@ -22,11 +22,7 @@ Ros2ForceSensorParams Ros2ForceSensorParams::from_yaml(const io::YamlSection& s)
   s.text("frame_id", p.frame_id);
   read_qos(s, "qos", p.qos);
   s.real("stale_after_s", p.stale_after_s, 0.0, 10.0, true);
-  try {
-    p.validate();
-  } catch (const std::invalid_argument& e) {
-    throw io::ConfigError(s.source() + ": " + e.what());
-  }
+  s.validate(p);
   return p;
 }
 

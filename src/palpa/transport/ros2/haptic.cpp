@@ -31,11 +31,7 @@ Ros2HapticParams Ros2HapticParams::from_yaml(const io::YamlSection& s) {
   read_qos(s, "qos", p.qos);
   s.real("max_force_N", p.max_force_N, 0.0, 50.0, true);
   s.real("stale_after_s", p.stale_after_s, 0.0, 10.0, true);
-  try {
-    p.validate();
-  } catch (const std::invalid_argument& e) {
-    throw io::ConfigError(s.source() + ": " + e.what());
-  }
+  s.validate(p);
   return p;
 }
 

@@ -74,11 +74,7 @@ Ros2RobotParams Ros2RobotParams::from_yaml(const io::YamlSection& s, const std::
   s.real("stale_after_s", p.stale_after_s, 0.0, 10.0, true);
   s.real("dls_max_damping", p.dls.max_damping, 0.0, 1.0);
   s.real("dls_singular_threshold", p.dls.singular_threshold, 0.0, 1.0);
-  try {
-    p.validate();
-  } catch (const std::invalid_argument& e) {
-    throw io::ConfigError(s.source() + ": " + e.what());
-  }
+  s.validate(p);
   return p;
 }
 
