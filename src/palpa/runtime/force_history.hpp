@@ -6,8 +6,11 @@
 /// thread: push() every tick), single reader (the modulus feeder on the
 /// imaging thread: at()); lock-free, wait-free, fixed memory.
 ///
-/// Method: a ring of `capacity` samples whose fields are relaxed atomics and
-/// a free-running count published with a release store. The reader takes the
+/// Method: a ring of `capacity` samples whose fields are atomics (stored
+/// with release, loaded with acquire: plain moves on x86, and no fence,
+/// which ThreadSanitizer does not model) and a free-running count published
+/// with a release store. A reader that sees an overwritten field therefore
+/// also sees the counts stored before it, so the re-read below catches it. The reader takes the
 /// count (acquire), binary-searches the stamps of the samples it may read,
 /// interpolates linearly between the two around the requested time, then
 /// re-reads the count: if the writer may have overwritten a sample it used
@@ -53,8 +56,8 @@ public:
       return;
     }
     const std::size_t slot = static_cast<std::size_t>(n_ % capacity_);
-    t_[slot].store(t_s, std::memory_order_relaxed);
-    f_[slot].store(force_N, std::memory_order_relaxed);
+    t_[slot].store(t_s, std::memory_order_release);
+    f_[slot].store(force_N, std::memory_order_release);
     last_t_ = t_s;
     count_.store(++n_, std::memory_order_release);
   }
@@ -73,7 +76,7 @@ public:
     }
     const std::uint64_t first = n - held;
     const auto t_of = [this](std::uint64_t i) {
-      return t_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_relaxed);
+      return t_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_acquire);
     };
     if (t_s < t_of(first) || t_s > t_of(n - 1)) {
       return kNaN;
@@ -85,9 +88,8 @@ public:
       (t_of(mid) <= t_s ? lo : hi) = mid;
     }
     const double t0 = t_of(lo), t1 = t_of(hi);
-    const double f0 = f_[static_cast<std::size_t>(lo % capacity_)].load(std::memory_order_relaxed);
-    const double f1 = f_[static_cast<std::size_t>(hi % capacity_)].load(std::memory_order_relaxed);
-    std::atomic_thread_fence(std::memory_order_acquire);
+    const double f0 = f_[static_cast<std::size_t>(lo % capacity_)].load(std::memory_order_acquire);
+    const double f1 = f_[static_cast<std::size_t>(hi % capacity_)].load(std::memory_order_acquire);
     if (count_.load(std::memory_order_relaxed) - first >= capacity_) {
       return kNaN; // overtaken while reading
     }
@@ -111,7 +113,7 @@ public:
     }
     const std::uint64_t first = n - held;
     const auto t_of = [this](std::uint64_t i) {
-      return t_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_relaxed);
+      return t_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_acquire);
     };
     const double lo_t = t_s - half_window_s, hi_t = t_s + half_window_s;
     if (lo_t < t_of(first) || hi_t > t_of(n - 1)) {
@@ -130,10 +132,9 @@ public:
     double sum = 0.0;
     int count = 0;
     for (std::uint64_t i = lo; i < n && t_of(i) <= hi_t; ++i) {
-      sum += f_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_relaxed);
+      sum += f_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_acquire);
       ++count;
     }
-    std::atomic_thread_fence(std::memory_order_acquire);
     if (count == 0 || count_.load(std::memory_order_relaxed) - first >= capacity_) {
       return kNaN;
     }
