@@ -3,6 +3,7 @@
 // test_recorder_threads.cpp, run under ThreadSanitizer).
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdint>
 #include <filesystem>
@@ -18,8 +19,10 @@
 #include <gtest/gtest.h>
 
 #include "alloc_counter.hpp"
+#include "palpa/io/plus_sequence.hpp"
 #include "palpa/runtime/faults.hpp"
 #include "palpa/runtime/recorder.hpp"
+#include "palpa/runtime/rf_recorder.hpp"
 
 using palpa::runtime::Mode;
 using palpa::runtime::RecorderParams;
@@ -305,4 +308,42 @@ TEST(TelemetryRecorder, PushOrWaitLosesNothingBehindAStalledWriter) {
   EXPECT_EQ(rec.written(), 40);
   EXPECT_GT(rec.waits(), 0); // it did have to wait: 40 rows > 8 + 1 while the gate was shut
   EXPECT_EQ(buf.str(), batch_csv(rows));
+}
+
+TEST(RfRecordingObserver, EachFrameGetsThePoseAndForceTakenWithItAndAFrameTakenWithoutOneIsMarkedUnknown) {
+  const auto file = std::filesystem::path(::testing::TempDir()) / "rf_observer_pairing.igs.mha";
+  const palpa::io::ProbeGeometry g;
+  palpa::io::RfFrame rf(g, 4, 32);
+  const palpa::io::FloatMap no_strain;
+  {
+    palpa::runtime::RfRecordingObserver obs(file, rf);
+    for (std::uint64_t k = 0; k < 12; ++k) {
+      if (k != 9) { // frame 9 reaches the pipeline without a taken() (its ring slot still holds frame 1's)
+        palpa::geometry::Matrix4 m = palpa::geometry::Matrix4::Identity();
+        m(0, 3) = 0.001 * static_cast<double>(k); // x = k mm
+        obs.taken(k, m, 0.5 * static_cast<double>(k));
+      }
+      rf.frame_id = 100 + k;
+      rf.timestamp_s = 0.025 * static_cast<double>(k);
+      obs.on_frame(palpa::runtime::ImagingFrame{rf, k, false, 0, no_strain});
+    }
+    std::vector<std::string> notes;
+    obs.close(notes);
+    ASSERT_EQ(notes.size(), 1U);
+    EXPECT_NE(notes[0].find("12 frames written, 0 dropped"), std::string::npos) << notes[0];
+  }
+  const palpa::io::PlusSequenceReader r(file);
+  ASSERT_EQ(r.frames(), 12);
+  for (int i = 0; i < 12; ++i) {
+    const auto& info = r.info(i);
+    EXPECT_EQ(info.frame_number, static_cast<std::uint64_t>(100 + i));
+    if (i == 9) {
+      EXPECT_FALSE(info.transform_ok);
+      EXPECT_TRUE(std::isnan(info.contact_force_N)) << info.contact_force_N;
+    } else {
+      EXPECT_TRUE(info.transform_ok) << "frame " << i;
+      EXPECT_DOUBLE_EQ(info.contact_force_N, 0.5 * i);
+      EXPECT_NEAR(info.probe_to_reference[3], 1.0 * i, 1e-9) << "x in mm, frame " << i;
+    }
+  }
 }

@@ -91,15 +91,18 @@ RfRecordingObserver::RfRecordingObserver(const std::filesystem::path& file, cons
 void RfRecordingObserver::taken(std::uint64_t push_index, const geometry::Matrix4& br_M_cp,
                                 double force_N) noexcept {
   Taken& t = ring_[push_index % ring_.size()];
+  t.push_index = push_index;
   t.br_M_cp = br_M_cp;
   t.force_N = force_N;
 }
 
 void RfRecordingObserver::on_frame(const ImagingFrame& f) {
-  const Taken& t = ring_[f.push_index % ring_.size()];
+  const Taken& slot = ring_[f.push_index % ring_.size()];
+  const Taken t = slot.push_index == f.push_index ? slot : Taken{}; // no pose or force for this frame
   io::SequenceFrameInfo fi;
   fi.frame_number = f.rf.frame_id;
   fi.timestamp_s = f.rf.timestamp_s;
+  fi.transform_ok = slot.push_index == f.push_index;
   fi.contact_force_N = t.force_N;
   std::array<double, 16> m{};
   for (std::size_t e = 0; e < m.size(); ++e) {

@@ -22,16 +22,16 @@
 #include <cstdint>
 #include <exception>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "palpa/geometry/se3.hpp"
-#include "palpa/runtime/imaging.hpp"
-
 #include "palpa/io/image.hpp"
 #include "palpa/io/plus_sequence.hpp"
+#include "palpa/runtime/imaging.hpp"
 #include "palpa/util/spsc_ring.hpp"
 
 namespace palpa::runtime {
@@ -84,6 +84,8 @@ class RfRecordingObserver final : public ImagingObserver {
 public:
   RfRecordingObserver(const std::filesystem::path& file, const io::RfFrame& frame_template);
   /// Control thread, when frame `push_index` is handed to the pipeline. Real-time safe.
+  /// A frame the imaging thread sees without it is written with
+  /// ProbeToReferenceTransformStatus INVALID and the force unknown (NaN).
   void taken(std::uint64_t push_index, const geometry::Matrix4& br_M_cp, double force_N) noexcept;
   /// Imaging thread.
   void on_frame(const ImagingFrame& f) override;
@@ -93,8 +95,9 @@ public:
 
 private:
   struct Taken {
+    std::uint64_t push_index = ~std::uint64_t{0}; ///< the frame this entry describes (none yet)
     geometry::Matrix4 br_M_cp = geometry::Matrix4::Identity();
-    double force_N = 0.0;
+    double force_N = std::numeric_limits<double>::quiet_NaN(); ///< unknown
   };
   RfRecorder recorder_;
   std::filesystem::path file_;
