@@ -17,6 +17,7 @@
 #include <optional>
 #include <string>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -164,6 +165,19 @@ void add_run(CLI::App& app, CommandList& commands) {
       check_scanner_matches(*devices->scanner, opt->devices, *exp);
     }
     if (exp) {
+      // The experiment's operator timeline decides these; a devices file that
+      // also gives them would be silently overruled.
+      const std::array<std::pair<const char*, const char*>, 2> from_script{
+          {{"palpation_start_s", "operator.palpation_start_s"},
+           {"roi_start_depth_m", "operator.haptic_path.roi_start_depth_m"}}};
+      for (const auto& [key, scenario_key] : from_script) {
+        if (std::find(devices->run_keys.begin(), devices->run_keys.end(), key) != devices->run_keys.end()) {
+          throw io::ConfigError(
+              fmt::format("{}: run.{} is given, but with --experiment it is the experiment's "
+                          "{} ({}): remove it from the devices file, or set it with --set {}=...",
+                          opt->devices, key, scenario_key, exp->source.string(), scenario_key));
+        }
+      }
       const runtime::OperatorTimeline& script = exp->world.timeline;
       run.script = script;
       run.duration_s = exp->duration_s;

@@ -210,9 +210,15 @@ std::unique_ptr<Device> read_device(const io::YamlSection& top, const char* name
   return found->make(c);
 }
 
-void read_run(const io::YamlSection& top, runtime::RunSetup& r) {
-  const io::YamlSection s =
-      top.section("run", {"startup_timeout_s", "frame_rate_hz", "roi_start_depth_m", "palpation_start_s"});
+void read_run(const io::YamlSection& top, runtime::RunSetup& r, std::vector<std::string>& given) {
+  const std::initializer_list<const char*> keys{"startup_timeout_s", "frame_rate_hz", "roi_start_depth_m",
+                                                "palpation_start_s"};
+  const io::YamlSection s = top.section("run", keys);
+  for (const char* k : keys) {
+    if (s.has(k)) {
+      given.emplace_back(k);
+    }
+  }
   s.real("startup_timeout_s", r.startup_timeout_s, 0.0, runtime::RunSetup::kMaxStartupTimeout_s, true);
   s.real("frame_rate_hz", r.frame_rate_hz, 0.0, 1000.0, true);
   s.real("roi_start_depth_m", r.roi_start_depth_m, 0.0, 0.5);
@@ -246,7 +252,7 @@ std::unique_ptr<DeviceSet> load_devices(const std::filesystem::path& file,
   const YAML::Node root = io::load_yaml(io::read_text_file(file, "devices file"), source);
   const io::YamlSection top(root, source, "", device_file_sections());
   auto set = std::make_unique<DeviceSet>();
-  read_run(top, set->run);
+  read_run(top, set->run, set->run_keys);
   // The DDS domain: the file's ros2: section, then the ROS 2 environment over it (as a ROS 2 node).
   const io::YamlSection ros2 = top.section(
       "ros2", {"domain_id", "discovery_range", "static_peers", "interface_address", "allow_multicast",

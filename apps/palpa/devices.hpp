@@ -51,6 +51,7 @@ struct DeviceSet {
   std::unique_ptr<hw::UltrasoundScanner> scanner; ///< null: none
   runtime::RunDevices devices;                    ///< non-owning, with the names for the report
   runtime::RunSetup run;                          ///< the file's run: section
+  std::vector<std::string> run_keys;              ///< the keys that section gives (the rest are defaults)
   std::unique_ptr<transport::ros2::DomainParams>
       domain; ///< the file's ros2: section, the environment over it
 };

@@ -564,6 +564,17 @@ TEST(RunDevices, AnExperimentsScannerMustHaveTheScenariosProbe) {
   r = run("samples: 5120", "samples: 4096", "");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("scanner.samples = 4096: expected 5120"), std::string::npos) << r.output;
+  // The experiment's timeline decides when palpation starts and where the ROI
+  // starts: a devices file that also says so is refused, not silently overruled.
+  r = run("startup_timeout_s: 10.0", "startup_timeout_s: 10.0\n  palpation_start_s: 3.0", "");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("run.palpation_start_s is given, but with --experiment it is the experiment's "
+                          "operator.palpation_start_s"),
+            std::string::npos)
+      << r.output;
+  r = run("startup_timeout_s: 10.0", "startup_timeout_s: 10.0\n  roi_start_depth_m: 0.05", "");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("run.roi_start_depth_m is given"), std::string::npos) << r.output;
   // The scenario's probe through --set, as on `palpa world`: the same file now differs.
   r = run("", "", " --set probe.samples=4096");
   EXPECT_EQ(r.exit_code, 1) << r.output;
