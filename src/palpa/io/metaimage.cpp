@@ -4,6 +4,7 @@
 /// with UsTK's ultrasound keys (ITK's MetaIO comes only inside ITK).
 
 #include "palpa/io/metaimage.hpp"
+#include "palpa/io/text.hpp"
 
 #include <algorithm>
 #include <array>
@@ -56,35 +57,6 @@ std::string quote(std::string_view s) {
 
 [[noreturn]] void fail(const fs::path& file, const std::string& what) {
   throw MetaImageError("MetaImage " + file.string() + ": " + what);
-}
-
-std::string_view trim(std::string_view s) {
-  const auto is_space = [](char c) { return c == ' ' || c == '\t' || c == '\r'; };
-  while (!s.empty() && is_space(s.front())) {
-    s.remove_prefix(1);
-  }
-  while (!s.empty() && is_space(s.back())) {
-    s.remove_suffix(1);
-  }
-  return s;
-}
-
-std::vector<std::string_view> split_ws(std::string_view s) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && (s[i] == ' ' || s[i] == '\t')) {
-      ++i;
-    }
-    const std::size_t start = i;
-    while (i < s.size() && s[i] != ' ' && s[i] != '\t') {
-      ++i;
-    }
-    if (i > start) {
-      out.push_back(s.substr(start, i - start));
-    }
-  }
-  return out;
 }
 
 // ---------------------------------------------------------------- formatting
@@ -193,7 +165,7 @@ private:
         fail(file_, where + quote(raw) + ": expected text (control byte in header)");
       }
     }
-    const std::string_view line = trim(raw);
+    const std::string_view line = text::trim(raw);
     if (line.empty()) {
       return;
     }
@@ -201,8 +173,8 @@ private:
     if (eq == std::string_view::npos) {
       fail(file_, where + quote(line) + ": expected 'Key = Value'");
     }
-    const std::string_view key = trim(line.substr(0, eq));
-    const std::string_view value = trim(line.substr(eq + 1));
+    const std::string_view key = text::trim(line.substr(0, eq));
+    const std::string_view value = text::trim(line.substr(eq + 1));
     if (!valid_key(key)) {
       fail(file_, where + "key " + quote(key) + ": expected a key of letters, digits or '_'");
     }
@@ -235,7 +207,7 @@ double parse_real(const KeyValues& kv, std::string_view key, const Entry& e, std
 }
 
 double real_value(const KeyValues& kv, std::string_view key, const Entry& e, std::string_view expected) {
-  const auto tokens = split_ws(e.value);
+  const auto tokens = text::split_blanks(e.value);
   if (tokens.size() != 1) {
     kv.bad(key, e, expected);
   }
@@ -267,19 +239,12 @@ bool bool_value(const KeyValues& kv, std::string_view key, const Entry& e) {
 /// Two reals (line, sample) for ElementSpacing / Offset.
 void pair_value(const KeyValues& kv, std::string_view key, const Entry& e, double out[2]) {
   const std::string expected = "NDims = 2 finite numbers (line sample)";
-  const auto tokens = split_ws(e.value);
+  const auto tokens = text::split_blanks(e.value);
   if (tokens.size() != 2) {
     kv.bad(key, e, expected);
   }
   out[0] = parse_real(kv, key, e, tokens[0], expected);
   out[1] = parse_real(kv, key, e, tokens[1], expected);
-}
-
-bool iequals(std::string_view a, std::string_view b) {
-  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
-           const auto lower = [](char c) { return (c >= 'A' && c <= 'Z') ? char(c - 'A' + 'a') : c; };
-           return lower(x) == lower(y);
-         });
 }
 
 /// Resolves `name` against the header's folder; rejects anything outside it.
@@ -288,10 +253,10 @@ fs::path resolve_data_file(const KeyValues& kv, const Entry& e) {
   if (e.value.empty()) {
     kv.bad(key, e, "the name of the data file, relative to the header's folder");
   }
-  if (iequals(e.value, "LOCAL")) {
+  if (text::iequals(e.value, "LOCAL")) {
     kv.bad(key, e, "a separate data file (LOCAL, data inside the header, is not supported)");
   }
-  if (iequals(e.value, "LIST")) {
+  if (text::iequals(e.value, "LIST")) {
     kv.bad(key, e, "a single data file (LIST of slice files is not supported)");
   }
   if (e.value.find('%') != std::string::npos) {
@@ -539,8 +504,8 @@ void write_image(const fs::path& mhd, const PreScanImage<T>& img, const char* ty
                   " differs from the header");
   }
   const std::string raw_str = raw_name.string();
-  if (raw_str.find('%') != std::string::npos || trim(raw_str) != raw_str ||
-      iequals(raw_name.stem().string(), "LOCAL") || iequals(raw_name.stem().string(), "LIST")) {
+  if (raw_str.find('%') != std::string::npos || text::trim(raw_str) != raw_str ||
+      text::iequals(raw_name.stem().string(), "LOCAL") || text::iequals(raw_name.stem().string(), "LIST")) {
     fail(mhd,
          pre + "data file name " + quote(raw_str) + ": expected no '%' and no leading or trailing blanks");
   }
@@ -627,11 +592,11 @@ MetaHeader parse_header(const std::filesystem::path& mhd) {
 
   // Dimensions.
   const Entry& ndims = kv.need("NDims", "NDims = 2");
-  if (int_value<long long>(kv, "NDims", ndims, trim(ndims.value), "the integer 2") != 2) {
+  if (int_value<long long>(kv, "NDims", ndims, text::trim(ndims.value), "the integer 2") != 2) {
     kv.bad("NDims", ndims, "2 (palpa reads 2-D images only)");
   }
   const Entry& dim = kv.need("DimSize", "DimSize = lines samples");
-  const auto dims = split_ws(dim.value);
+  const auto dims = text::split_blanks(dim.value);
   if (dims.size() != 2) {
     kv.bad("DimSize", dim, "NDims = 2 entries (lines samples), got " + format_int(dims.size()));
   }
@@ -755,7 +720,7 @@ MetaHeader parse_header(const std::filesystem::path& mhd) {
   std::uint64_t ms = 0;
   bool have_ms = false;
   if (ts != nullptr) {
-    const auto tokens = split_ws(ts->value);
+    const auto tokens = text::split_blanks(ts->value);
     if (tokens.size() > 1) {
       kv.bad("Timestamp", *ts, "one value (ms) for a single 2-D frame");
     }

@@ -1,4 +1,5 @@
 #include "palpa/io/plus_sequence.hpp"
+#include "palpa/io/text.hpp"
 
 #include <algorithm>
 #include <bit>
@@ -29,39 +30,6 @@ std::string frame_prefix(long i) {
 
 [[noreturn]] void fail(const fs::path& file, const std::string& what) {
   throw MetaImageError("'" + file.string() + "': " + what);
-}
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) {
-    s.remove_prefix(1);
-  }
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r' || s.back() == '\n')) {
-    s.remove_suffix(1);
-  }
-  return s;
-}
-
-std::vector<std::string_view> tokens(std::string_view s) {
-  std::vector<std::string_view> t;
-  std::size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && s[i] == ' ') {
-      ++i;
-    }
-    const std::size_t j = s.find(' ', i);
-    const std::size_t end = j == std::string_view::npos ? s.size() : j;
-    if (end > i) {
-      t.push_back(s.substr(i, end - i));
-    }
-    i = end;
-  }
-  return t;
-}
-
-bool iequals(std::string_view a, std::string_view b) {
-  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
-           return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
-         });
 }
 
 double to_real(const fs::path& file, const std::string& key, std::string_view tok) {
@@ -242,7 +210,7 @@ PlusSequenceReader::PlusSequenceReader(fs::path file) : file_(std::move(file)) {
   const std::string prefix = "Seq_Frame";
   while (std::getline(in_, line)) {
     ++line_no;
-    const std::string_view l = trim(line);
+    const std::string_view l = text::trim(line);
     if (l.empty()) {
       continue;
     }
@@ -250,9 +218,9 @@ PlusSequenceReader::PlusSequenceReader(fs::path file) : file_(std::move(file)) {
     if (eq == std::string_view::npos) {
       fail(file_, fmt::format("line {} '{}': expected 'Name = Value'", line_no, l));
     }
-    const std::string name(trim(l.substr(0, eq)));
-    const std::string value(trim(l.substr(eq + 1)));
-    if (line_no == 1 && !(iequals(name, "ObjectType") && iequals(value, "Image"))) {
+    const std::string name(text::trim(l.substr(0, eq)));
+    const std::string value(text::trim(l.substr(eq + 1)));
+    if (line_no == 1 && !(text::iequals(name, "ObjectType") && text::iequals(value, "Image"))) {
       fail(file_, "the first line must be 'ObjectType = Image' (a MetaImage), got '" + std::string(l) + "'");
     }
     if (name.size() > prefix.size() && name.compare(0, prefix.size(), prefix) == 0) {
@@ -271,8 +239,8 @@ PlusSequenceReader::PlusSequenceReader(fs::path file) : file_(std::move(file)) {
       continue;
     }
     fields_.emplace_back(name, value);
-    if (iequals(name, "ElementDataFile")) {
-      if (!iequals(value, "LOCAL")) {
+    if (text::iequals(name, "ElementDataFile")) {
+      if (!text::iequals(value, "LOCAL")) {
         fail(file_, "ElementDataFile = " + value + ": expected LOCAL (data in the same .mha)");
       }
       data_local = true;
@@ -295,11 +263,12 @@ PlusSequenceReader::PlusSequenceReader(fs::path file) : file_(std::move(file)) {
     fail(file_, "NDims = " + field("NDims") + ": expected 3 (2-D frames and the frame axis)");
   }
   const std::string kinds = field("Kinds");
-  if (!kinds.empty() && !iequals(kinds, "domain domain list") && !iequals(kinds, "domain domain time")) {
+  if (!kinds.empty() && !text::iequals(kinds, "domain domain list") &&
+      !text::iequals(kinds, "domain domain time")) {
     fail(file_, "Kinds = " + kinds + ": expected 'domain domain list' (2-D frames in a list)");
   }
   const std::string dim_size = need("DimSize");
-  const auto dims = tokens(dim_size);
+  const auto dims = text::split_blanks(dim_size);
   if (dims.size() != 3) {
     fail(file_, "DimSize = " + field("DimSize") + ": expected 3 sizes (x y frames)");
   }
@@ -309,16 +278,17 @@ PlusSequenceReader::PlusSequenceReader(fs::path file) : file_(std::move(file)) {
   if (header_.samples <= 0 || header_.lines <= 0 || header_.frames < 0) {
     fail(file_, "DimSize = " + field("DimSize") + ": expected positive frame sizes and a frame count >= 0");
   }
-  if (!iequals(need("ElementType"), "MET_SHORT")) {
+  if (!text::iequals(need("ElementType"), "MET_SHORT")) {
     fail(file_, "ElementType = " + field("ElementType") + ": expected MET_SHORT (RF samples)");
   }
-  if (iequals(field("CompressedData"), "True")) {
+  if (text::iequals(field("CompressedData"), "True")) {
     fail(file_, "CompressedData = True: only uncompressed sequences are read");
   }
-  if (iequals(field("BinaryData"), "False")) {
+  if (text::iequals(field("BinaryData"), "False")) {
     fail(file_, "BinaryData = False: expected binary pixel data");
   }
-  if (iequals(field("BinaryDataByteOrderMSB"), "True") || iequals(field("ElementByteOrderMSB"), "True")) {
+  if (text::iequals(field("BinaryDataByteOrderMSB"), "True") ||
+      text::iequals(field("ElementByteOrderMSB"), "True")) {
     fail(file_, "byte order MSB = True: expected little-endian data");
   }
   const std::string channels = field("ElementNumberOfChannels");
@@ -339,7 +309,7 @@ PlusSequenceReader::PlusSequenceReader(fs::path file) : file_(std::move(file)) {
   }
   const std::string spacing = field("ElementSpacing");
   if (!spacing.empty()) {
-    const auto sp = tokens(spacing);
+    const auto sp = text::split_blanks(spacing);
     if (sp.size() != 3) {
       fail(file_, "ElementSpacing = " + spacing + ": expected 3 values (mm)");
     }
@@ -402,7 +372,7 @@ PlusSequenceReader::PlusSequenceReader(fs::path file) : file_(std::move(file)) {
     if (tr.empty()) {
       f.transform_ok = false;
     } else {
-      const auto t = tokens(tr);
+      const auto t = text::split_blanks(tr);
       if (t.size() != 16) {
         fail(file_, fmt::format("{}ProbeToReferenceTransform: {} numbers, expected 16 (4x4 row by row)", p,
                                 t.size()));
