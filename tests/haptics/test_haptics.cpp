@@ -68,7 +68,7 @@ TEST(VirtualProbe, ConvexLateralScaleUsesTheArcAtDepth) {
   const double depth = 0.05;
   const VirtualProbe vp(VirtualProbeParams{}, GridGeometry::of(m), depth);
   EXPECT_NEAR(vp.s_x(), 1.0 / (0.01068 * (0.0398 + depth)), 1e-9);
-  EXPECT_NEAR(haptics::lateral_m_per_line(g, depth), 0.01068 * 0.0898, 1e-15);
+  EXPECT_NEAR(g.line_spacing_m(depth), 0.01068 * 0.0898, 1e-15);
 }
 
 TEST(VirtualProbe, WeightedMeanExcludesInvalidAndLowConfidenceSamples) {

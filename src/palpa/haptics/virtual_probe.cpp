@@ -51,11 +51,6 @@ bool GridGeometry::same_as(const io::FloatMap& m) const noexcept {
          m.data.size() == static_cast<std::size_t>(lines) * static_cast<std::size_t>(samples);
 }
 
-double lateral_m_per_line(const io::ProbeGeometry& g, double depth_m) noexcept {
-  // Convex: arc length of one angular pitch at radius R + depth; linear: the pitch.
-  return g.convex ? g.scan_line_pitch * (g.transducer_radius_m + depth_m) : g.scan_line_pitch;
-}
-
 double reference_strain(const io::FloatMap& strain, int i0, int j0, int ni, int nj) noexcept {
   if (ni < 0) {
     ni = strain.lines - i0;
@@ -91,7 +86,7 @@ VirtualProbe::VirtualProbe(const VirtualProbeParams& p, const GridGeometry& grid
     throw std::invalid_argument("haptics.virtual_probe: reference depth " +
                                 std::to_string(reference_depth_m) + " m: expected a depth >= 0");
   }
-  const double m_per_line = lateral_m_per_line(grid.probe, reference_depth_m);
+  const double m_per_line = grid.probe.line_spacing_m(reference_depth_m);
   cell_width_m_ = grid.spacing[0] * m_per_line;
   cell_height_m_ = grid.spacing[1] * grid.probe.axial_resolution_m;
   n_ = odd_cells(p_.roi_width_m, cell_width_m_);

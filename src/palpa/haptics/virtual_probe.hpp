@@ -73,9 +73,6 @@ struct RoiStrain {
   bool valid = false;        ///< enough valid weight
 };
 
-/// Lateral metres per RF scan line at depth `depth_m` below the transducer.
-[[nodiscard]] double lateral_m_per_line(const io::ProbeGeometry& g, double depth_m) noexcept;
-
 /// Mean of the valid strain in a region of grid cells [i0, i0+ni) × [j0, j0+nj)
 /// (the whole grid by default): ε_ref for the strain ratio. NaN when none.
 /// Not per tick: computed once per new elastogram by its producer.

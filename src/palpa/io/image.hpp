@@ -21,6 +21,9 @@ namespace palpa::io {
 
 /// Geometry of the transducer and of the sampling, as in UsTK's
 /// usImagePreScanSettings / usTransducerSettings.
+/// Millimetres per metre: MetaImage, PLUS and OpenIGTLink give lengths in mm, palpa in m.
+inline constexpr double kMmPerM = 1000.0;
+
 struct ProbeGeometry {
   bool convex = true;                  ///< IsTransducerConvex
   double transducer_radius_m = 0.0398; ///< TransducerRadius (convex only; 0 for linear)
@@ -28,6 +31,13 @@ struct ProbeGeometry {
   double transmit_frequency_hz = 4.5e6;
   double sampling_frequency_hz = 40e6;
   double axial_resolution_m = 1.953e-5; ///< AxialResolution: metres per sample
+
+  /// Lateral metres between neighbouring scan lines at `depth_m` below the
+  /// transducer: the arc of one angular pitch at radius R + depth if convex,
+  /// the pitch if linear.
+  [[nodiscard]] double line_spacing_m(double depth_m = 0.0) const noexcept {
+    return convex ? scan_line_pitch * (transducer_radius_m + depth_m) : scan_line_pitch;
+  }
 
   friend bool operator==(const ProbeGeometry&, const ProbeGeometry&) = default;
 };

@@ -17,8 +17,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr double kMmPerM = 1000.0;
-
 // fmt's "{}" for a double is the shortest text that reads back to it.
 std::string real(double x) {
   return fmt::format("{}", x);
@@ -144,8 +142,7 @@ void PlusSequenceWriter::close() {
     fail(file_, "cannot finish the side files");
   }
   const ProbeGeometry& g = geometry_;
-  const double pitch_mm =
-      (g.convex ? g.scan_line_pitch * g.transducer_radius_m : g.scan_line_pitch) * kMmPerM;
+  const double pitch_mm = g.line_spacing_m() * kMmPerM;
   std::string h;
   // ObjectType and NDims first, then the image fields sorted by name (as PLUS
   // writes them), then palpa's probe keys (custom fields).

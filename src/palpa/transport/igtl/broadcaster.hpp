@@ -41,6 +41,9 @@ struct BroadcastStats {
   int clients = 0;                ///< connected now
 };
 
+/// The most clients a server accepts (max_clients of its parameters, 1..kMaxClientsLimit).
+inline constexpr int kMaxClientsLimit = 64;
+
 class Broadcaster final {
 public:
   using Encode = std::function<std::size_t(std::span<std::uint8_t> block)>;

@@ -11,8 +11,7 @@
 namespace palpa::transport::igtl {
 
 namespace {
-constexpr double kMmPerM = 1000.0;
-constexpr int kMaxClientsLimit = 64;
+using io::kMmPerM;
 
 ImageLayout rf_layout(int lines, int samples, float axial_mm, float lateral_mm) {
   ImageLayout l;
@@ -47,8 +46,7 @@ RfServer::RfServer(RfServerParams p, const io::RfFrame& rf_template)
   }
   const io::ProbeGeometry& g = rf_template.geometry;
   axial_mm_ = static_cast<float>(g.axial_resolution_m * kMmPerM);
-  lateral_mm_ = static_cast<float>(
-      (g.convex ? g.transducer_radius_m * g.scan_line_pitch : g.scan_line_pitch) * kMmPerM);
+  lateral_mm_ = static_cast<float>(g.line_spacing_m() * kMmPerM);
   buffer_ = std::make_unique<util::TripleBuffer<io::RfFrame>>(rf_template);
   out_ =
       std::make_unique<Broadcaster>(p_.bind_address, p_.port, p_.max_clients,

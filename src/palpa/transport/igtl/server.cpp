@@ -19,8 +19,7 @@
 namespace palpa::transport::igtl {
 
 namespace {
-constexpr double kMmPerM = 1000.0;
-constexpr int kMaxClientsLimit = 64;
+using io::kMmPerM;
 
 bool same_grid(const io::FloatMap& a, const io::FloatMap& b) noexcept {
   return a.lines == b.lines && a.samples == b.samples && a.offset[0] == b.offset[0] &&
