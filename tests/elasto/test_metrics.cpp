@@ -75,6 +75,7 @@ TEST(Metrics, NormalisedRmsErrorAndTheTruthsOwnContrast) {
   const TruthComparison c = compare_to_truth(est, truth, 2.0);
   const double truth_rms = std::sqrt(truth_sq / static_cast<double>(truth.data.size()));
   EXPECT_NEAR(c.nrmse, 0.0005 / truth_rms, 1e-5);
+  EXPECT_NEAR(c.truth_rms, truth_rms, 1e-9);       // what a run pools its pairs with (TruthScorer)
   EXPECT_DOUBLE_EQ(c.truth_snre, same.truth_snre); // the truth's figures do not depend on the estimate
   EXPECT_DOUBLE_EQ(c.truth_cnr_db, same.truth_cnr_db);
   EXPECT_LT(c.cnr_db, c.truth_cnr_db); // the error adds variance to both regions

@@ -183,6 +183,7 @@ TruthComparison compare_to_truth(const io::FloatMap& strain, const io::FloatMap&
     }
   }
   const double truth_rms = std::sqrt(truth_sq / static_cast<double>(err.count));
+  c.truth_rms = truth_rms;
   c.nrmse = truth_rms > 0.0 ? err.rmse / truth_rms : nan;
   c.truth_snre = snre(tb);
   c.truth_cnr_db = tt.count > 0 ? cnr_db(tb, tt) : nan;

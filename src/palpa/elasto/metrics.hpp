@@ -105,6 +105,7 @@ struct TruthComparison {
   /// RMS(estimate - truth) / RMS(truth) over every compared point: the
   /// error of a non-uniform field relative to the field (NaN if the truth is 0).
   double nrmse = 0.0;
+  double truth_rms = 0.0;    ///< RMS(truth) over every compared point
   double truth_snre = 0.0;   ///< SNRe of the truth itself over the background region
   double truth_cnr_db = 0.0; ///< CNR of the truth itself between the two regions
   std::size_t compared = 0, background = 0, target = 0;

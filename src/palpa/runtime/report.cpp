@@ -543,7 +543,8 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
   line(fmt::format("- SNRe: {} (the true strain's own: {})", md(d.snre), md(d.truth_snre)));
   line(fmt::format("- CNRe: {} dB (the true strain's own: {} dB)", md(d.cnr_db), md(d.truth_cnr_db)));
   line(fmt::format("- strain bias: {}, strain RMSE: {}", md(d.strain_bias), md(d.strain_rmse)));
-  line(fmt::format("- normalised RMS error, RMS(estimate - truth) / RMS(truth): {}", md(d.strain_nrmse)));
+  line(fmt::format("- normalised RMS error, RMS(estimate - truth) / RMS(truth) over every scored point: {}",
+                   md(d.strain_nrmse)));
   line(fmt::format("- elastography time: {} ms per frame", md(d.elasto_ms_per_frame)));
   line("");
 

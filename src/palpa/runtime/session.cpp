@@ -249,7 +249,7 @@ ReportData report_data(const RunFacts& f) {
   d.cnr_db = sc.n_cnr > 0 ? sc.cnr_sum / sc.n_cnr : kNaN;
   d.strain_bias = sc.n > 0 ? sc.bias_sum / sc.n : kNaN;
   d.strain_rmse = sc.n > 0 ? sc.rmse_sum / sc.n : kNaN;
-  d.strain_nrmse = sc.n_nrmse > 0 ? sc.nrmse_sum / sc.n_nrmse : kNaN;
+  d.strain_nrmse = sc.truth_sq_sum > 0.0 ? std::sqrt(sc.error_sq_sum / sc.truth_sq_sum) : kNaN;
   d.truth_snre = sc.n_truth_snre > 0 ? sc.truth_snre_sum / sc.n_truth_snre : kNaN;
   d.truth_cnr_db = sc.n_truth_cnr > 0 ? sc.truth_cnr_sum / sc.n_truth_cnr : kNaN;
   d.elasto_frames_scored = sc.n;

@@ -428,7 +428,9 @@ void TruthScorer::on_frame(const ImagingFrame& f) {
       sum += std::isfinite(v) ? v : 0.0;
       count += std::isfinite(v) ? 1 : 0;
     };
-    add(c.nrmse, nrmse_sum, n_nrmse);
+    const auto points = static_cast<double>(c.compared);
+    error_sq_sum += c.rmse * c.rmse * points;
+    truth_sq_sum += c.truth_rms * c.truth_rms * points;
     add(c.truth_snre, truth_snre_sum, n_truth_snre);
     add(c.truth_cnr_db, truth_cnr_sum, n_truth_cnr);
   } catch (const std::invalid_argument&) {

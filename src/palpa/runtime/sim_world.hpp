@@ -211,8 +211,13 @@ public:
   void on_frame(const ImagingFrame& f) override;
 
   double snre_sum = 0.0, cnr_sum = 0.0, bias_sum = 0.0, rmse_sum = 0.0;
-  double nrmse_sum = 0.0, truth_snre_sum = 0.0, truth_cnr_sum = 0.0; ///< the truth's own figures (issue 13)
-  int n = 0, n_cnr = 0, n_nrmse = 0, n_truth_snre = 0, n_truth_cnr = 0;
+  double truth_snre_sum = 0.0, truth_cnr_sum = 0.0; ///< the truth's own figures (issue 13)
+  /// Σ (estimate - truth)² and Σ truth² over every compared point of every
+  /// scored pair: the run's normalised RMS error is sqrt of their ratio
+  /// (pooled, not a mean of per-pair ratios, which a pair with almost no
+  /// true strain, at a turn of the palpation, would dominate).
+  double error_sq_sum = 0.0, truth_sq_sum = 0.0;
+  int n = 0, n_cnr = 0, n_truth_snre = 0, n_truth_cnr = 0;
 
 private:
   const SessionConfig& cfg_;
