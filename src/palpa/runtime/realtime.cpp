@@ -8,6 +8,7 @@
 #include <sched.h>
 #include <sys/mman.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <fmt/format.h>
 
@@ -94,6 +95,16 @@ void make_current_thread_normal(bool unlock_memory) {
   if (unlock_memory) {
     (void)munlockall();
   }
+}
+
+int set_current_thread_nice(int nice) noexcept {
+  // PRIO_PROCESS with a thread id sets that thread only (setpriority(2), NOTES).
+  return setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), nice) == 0 ? 0 : errno;
+}
+
+int current_thread_nice() noexcept {
+  errno = 0;
+  return getpriority(PRIO_PROCESS, static_cast<id_t>(gettid()));
 }
 
 std::string RealtimeResult::describe() const {

@@ -49,4 +49,15 @@ struct RealtimeResult {
 /// `unlock_memory`): for tests, and for a thread that must not inherit FIFO.
 void make_current_thread_normal(bool unlock_memory);
 
+/// Sets the nice value of the calling thread only (Linux: setpriority on its
+/// thread id; SCHED_OTHER threads share the cores by weight, 1024 at nice 0,
+/// 335 at 5, 110 at 10: a thread at 10 gets ~10 % of a core a nice-0 thread
+/// also wants). Raising it is always allowed; lowering it below the current
+/// value needs CAP_SYS_NICE or RLIMIT_NICE. Returns 0 or the errno.
+/// No allocation; a system call.
+[[nodiscard]] int set_current_thread_nice(int nice) noexcept;
+
+/// The calling thread's nice value (getpriority on its thread id).
+[[nodiscard]] int current_thread_nice() noexcept;
+
 } // namespace palpa::runtime

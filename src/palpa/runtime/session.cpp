@@ -4,6 +4,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <limits>
 #include <memory>
@@ -293,6 +294,14 @@ void add_notes(const RunFacts& f, bool realtime, ReportData& d) {
     d.notes.push_back(fmt::format("real time: frame boundaries with RF synthesis still busy (frame dropped): "
                                   "{}; with elastography still busy: {}",
                                   hooks.rf_skipped, tl.elasto_skipped));
+    const int nice_error = f.world.rf_nice_error();
+    d.notes.push_back(
+        nice_error == 0
+            ? fmt::format("real time: the world's RF synthesis threads at nice {} (session.world_rf_nice; the "
+                          "product's imaging and modulus threads at nice 0)",
+                          f.cfg.world.rf_nice)
+            : fmt::format("real time: the world's RF synthesis threads could not be set to nice {}: {} ({})",
+                          f.cfg.world.rf_nice, std::strerror(nice_error), nice_error)); // NOLINT(concurrency-mt-unsafe)
   }
   hooks.reactions().notes(d.notes);
   if (tl.interrupted()) {
@@ -328,6 +337,9 @@ SessionResult run_session(SessionConfig cfg, const SessionOptions& opt) {
   std::filesystem::create_directories(opt.out_dir / "snapshots");
   const auto setup0 = WallClock::now();
   SimWorld world(cfg);
+  if (opt.realtime) {
+    world.set_rf_nice(cfg.world.rf_nice); // the world degrades first (WorldSetup::rf_nice)
+  }
   const io::RfFrame frame_tpl = world.scanner().frame_template();
   ImagingPipeline imaging(
       {cfg.product.elasto.estimator, cfg.product.elasto.sequence, cfg.product.elasto.min_valid_fraction},

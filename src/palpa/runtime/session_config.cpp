@@ -17,10 +17,11 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 
 void read_session(const YamlSection& top, SessionConfig& c) {
-  const YamlSection s = top.section("session", {"duration_s", "seed", "score_every_frames"});
+  const YamlSection s = top.section("session", {"duration_s", "seed", "score_every_frames", "world_rf_nice"});
   s.real("duration_s", c.duration_s, 0.0, 1e5, true);
   s.seed("seed", c.seed);
   s.integer("score_every_frames", c.score_every_frames, 1, 100000);
+  s.integer("world_rf_nice", c.world.rf_nice, 0, 19); // nice values above the product's 0
 }
 
 void read_world(const YamlSection& top, WorldSetup& w) {

@@ -3,7 +3,8 @@
 /// Configuration of one closed-loop simulated session (`palpa sim`), all in
 /// one YAML file (scenarios/paper.yaml is the default and documents each
 /// key), in three groups:
-/// - the run: `session:` {duration_s, seed, score_every_frames} and
+/// - the run: `session:` {duration_s, seed, score_every_frames,
+///   world_rf_nice} and
 ///   `snapshots:` [times in s];
 /// - the product (product_setup.hpp, the same sections on any devices):
 ///   robot, calibration, control, supervisor, realtime, haptics, elasto,
@@ -94,6 +95,14 @@ struct WorldSetup {
   sim::SimulatedHapticParams hand{};
   OperatorTimeline timeline{};
   std::vector<FaultSpec> faults;
+  /// Paced runs (--realtime): the nice value of the world's RF synthesis
+  /// threads (session.world_rf_nice), above the product's threads (nice 0:
+  /// imaging, modulus; the control thread is SCHED_FIFO), so that when the
+  /// cores are short the world degrades first: its frames come late (a frame
+  /// boundary with the synthesis still busy is dropped and counted) rather
+  /// than the product's maps. 0: the same share as the product. Lock-step
+  /// runs wait for every frame, so this does not apply there.
+  int rf_nice = 10;
 };
 
 struct SessionConfig {

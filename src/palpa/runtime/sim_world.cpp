@@ -3,13 +3,16 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
+#include <utility>
 
 #include <fmt/format.h>
 
 #include "palpa/control/teleoperation.hpp"
 #include "palpa/elasto/estimator.hpp"
 #include "palpa/elasto/metrics.hpp"
+#include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/startup_calibration.hpp"
 #include "palpa/sim/rf.hpp"
 
@@ -231,6 +234,9 @@ void RfPartSplit::loop() {
       return;
     }
     seen = gen_; // the latest step (an older one the caller has done itself)
+    if (const std::optional<int> nice = std::exchange(nice_, std::nullopt)) {
+      (void)set_current_thread_nice(*nice); // the RF stage's thread reports its own result
+    }
     sim::RfSimulator* sim = sim_;
     io::RfFrame* out = out_;
     const bool finish = finish_;
@@ -270,6 +276,11 @@ void RfPartSplit::step(bool finish) noexcept {
   }
   std::unique_lock lock(m_);
   cv_.wait(lock, [&] { return finished_ == g; });
+}
+
+void RfPartSplit::set_nice(int nice) {
+  const std::lock_guard lock(m_);
+  nice_ = nice;
 }
 
 void RfPartSplit::run(sim::RfSimulator& sim, io::RfFrame& out) noexcept {
@@ -364,6 +375,13 @@ void SimWorld::rf_work() {
     throw std::runtime_error(fmt::format("RF synthesis produced no frame at t = {:.3f} s", rf_job_.t_s));
   }
   rf_ms_sum_ += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_start).count();
+}
+
+void SimWorld::set_rf_nice(int nice) {
+  rf_stage_.set_nice(nice);
+  if (rf_split_) {
+    rf_split_->set_nice(nice);
+  }
 }
 
 void SimWorld::rf_collect() {

@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <vector>
 
@@ -84,6 +85,8 @@ public:
   void run(sim::RfSimulator& sim, io::RfFrame& out) noexcept override;
   /// Steps whose part 1 the helper did (the rest the caller did).
   [[nodiscard]] long helped_steps() const noexcept { return helped_.load(); }
+  /// The helper thread's nice value from its next step on (StageWorker::set_nice).
+  void set_nice(int nice);
 
 private:
   void loop();
@@ -94,6 +97,7 @@ private:
   std::uint64_t gen_ = 0;      ///< step offered (under m_)
   std::uint64_t finished_ = 0; ///< step the helper finished (under m_)
   bool quit_ = false;
+  std::optional<int> nice_; ///< a nice value for the helper not yet applied (under m_)
   sim::RfSimulator* sim_ = nullptr; ///< the step's frame (under m_)
   io::RfFrame* out_ = nullptr;
   bool finish_ = false;
@@ -152,6 +156,11 @@ public:
   // ---- RF synthesis (the scanner's own thread) ---------------------------
   [[nodiscard]] bool rf_pending() const noexcept { return rf_pending_; }
   [[nodiscard]] bool rf_busy() { return rf_stage_.busy(); }
+  /// The RF synthesis threads' nice value from the next frame on (paced
+  /// runs: session.world_nice, so that the product's stages win the cores).
+  void set_rf_nice(int nice);
+  /// 0, or the errno of the RF thread's last nice change (after rf_collect()).
+  [[nodiscard]] int rf_nice_error() const { return rf_stage_.nice_error(); }
   /// Collects the finished frame (blocks until the RF stage is idle).
   void rf_collect();
   /// Starts the frame due at `frame_clock_s`, probe at its true pose now.

@@ -6,13 +6,22 @@
 /// submit()/wait()/busy(); between submit() and the end of wait() the work
 /// may touch the data it shares with the owner, the owner must not (the
 /// mutex hand-over orders the accesses: ThreadSanitizer checks it).
+///
+/// Scheduling: the thread is SCHED_OTHER at the creator's nice value;
+/// set_nice() changes its own nice value (realtime.hpp
+/// set_current_thread_nice) before its next work, e.g. the simulated
+/// world's RF synthesis below the product's stages in paced runs
+/// (session.world_nice, session.cpp).
 
 #include <condition_variable>
 #include <exception>
 #include <functional>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <utility>
+
+#include "palpa/runtime/realtime.hpp"
 
 namespace palpa::runtime {
 
@@ -51,6 +60,16 @@ public:
     const std::lock_guard lock(m_);
     return busy_;
   }
+  /// The nice value the thread takes before its next work (owner thread).
+  void set_nice(int nice) {
+    const std::lock_guard lock(m_);
+    nice_wanted_ = nice;
+  }
+  /// 0, or the errno of the last nice change the thread tried (after a wait()).
+  [[nodiscard]] int nice_error() const {
+    const std::lock_guard lock(m_);
+    return nice_error_;
+  }
 
 private:
   void loop() {
@@ -61,7 +80,14 @@ private:
         return;
       }
       pending_ = false;
+      const std::optional<int> nice = std::exchange(nice_wanted_, std::nullopt);
       lock.unlock();
+      if (nice) { // the thread's own: only it changes its nice value
+        const int e = set_current_thread_nice(*nice);
+        lock.lock();
+        nice_error_ = e;
+        lock.unlock();
+      }
       std::exception_ptr err;
       try {
         work_();
@@ -75,9 +101,11 @@ private:
     }
   }
   std::function<void()> work_;
-  std::mutex m_;
+  mutable std::mutex m_;
   std::condition_variable cv_;
   bool pending_ = false, busy_ = false, quit_ = false;
+  std::optional<int> nice_wanted_; // under m_: a change not yet applied
+  int nice_error_ = 0;              // under m_
   std::exception_ptr error_;
   std::thread thread_;
 };
