@@ -73,6 +73,7 @@ session:
   duration_s: 190.5
   seed: 1
   score_every_frames: 8     # SNRe/CNR against the simulator's truth on every 8th frame
+  world_rf_nice: 10         # paced runs: the world's RF synthesis threads at nice 10, the product's stages at 0 (the world degrades first)
 
 # ---- the product ----
 robot:                      # Viper s850 (kinematics) and the tool on its flange

@@ -90,6 +90,43 @@ TEST(ModulusStage, LockStepTakesOnePairPerPeriodWithTheForcesAtItsFrameStamps) {
   EXPECT_EQ(m->modulus.samples, rig.strain.samples);
 }
 
+// palpa run: a scanner stamps its frames on its own clock (here 1.7e9 s,
+// unix time), the force samples are on the product's (0..4 s). With
+// FrameClock::taken the forces are those at the times the product took the
+// frames; the maps keep the frames' own stamps. With FrameClock::frame the
+// same frames find no force sample and are skipped.
+TEST(ModulusStage, WithTheTakenClockTheForcesAreThoseAtTheTimesTheFramesWereTaken) {
+  constexpr double kScannerEpoch = 1.7e9;
+  constexpr double kTakeLag = 0.004; // the product takes a frame 4 ms after the force clock's 0.025 k
+  for (const auto clock :
+       {runtime::ModulusStage::FrameClock::taken, runtime::ModulusStage::FrameClock::frame}) {
+    Rig rig(1.0);
+    runtime::ModulusStage stage(setup(), rig.frame, rig.strain, rig.forces, false, clock);
+    std::vector<runtime::PublishedModulus> seen;
+    stage.on_published([&](const runtime::PublishedModulus& m) { seen.push_back(m); });
+    for (std::uint64_t k = 0; k < 30; ++k) {
+      stage.taken(k, 0.025 * static_cast<double>(k) + kTakeLag); // owner, before the push
+      rig.frame.timestamp_s = kScannerEpoch + 0.025 * static_cast<double>(k);
+      rig.frame.frame_id = k + 1;
+      stage.on_frame({rig.frame, k, k >= 4, k >= 4 ? k - 4 : 0, rig.strain});
+    }
+    stage.finish();
+    if (clock == runtime::ModulusStage::FrameClock::frame) {
+      EXPECT_EQ(stage.taken(), 0);
+      EXPECT_GT(stage.skipped_force(), 0);
+      continue;
+    }
+    ASSERT_EQ(seen.size(), 2u); // frames 4 and 24
+    for (std::size_t i = 0; i < seen.size(); ++i) {
+      const double k_post = 4.0 + 20.0 * static_cast<double>(i);
+      EXPECT_NEAR(seen[i].timestamp_s, kScannerEpoch + 0.025 * k_post, 1e-6);
+      EXPECT_NEAR(seen[i].pre_timestamp_s, kScannerEpoch + 0.025 * (k_post - 4.0), 1e-6);
+      EXPECT_NEAR(seen[i].force_pre_N, 5.0 + 2.0 * (0.025 * (k_post - 4.0) + kTakeLag), 1e-9);
+      EXPECT_NEAR(seen[i].force_increment_N, 0.2, 1e-9);
+    }
+  }
+}
+
 // Warm starts: every map but every cold_start_every-th starts from the one
 // before; warm_start false makes every map cold.
 TEST(ModulusStage, MapsStartWarmButEveryColdStartEveryTh) {

@@ -170,11 +170,10 @@ std::vector<ModulusPhaseSummary> ModulusSnapshots::phase_summaries() const {
   return out;
 }
 
-void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, double simulated_s,
-                   std::vector<std::string>& notes) {
+std::string modulus_stage_note(const ModulusStage& stage, double simulated_s) {
   const double span = stage.last_published_s() - stage.first_published_s();
-  notes.push_back(fmt::format(
-      "modulus stage: {} maps published in {:.1f} s simulated ({:.2f} maps/s over the span of their "
+  return fmt::format(
+      "modulus stage: {} maps published in {:.1f} s of timeline ({:.2f} maps/s over the span of their "
       "frames; {} of them warm-started from the map before), {:.0f} ms wall per reconstruction (mean, "
       "its own thread: at most {:.1f} maps/s) of which {:.0f} ms CPU (the thread had {:.0f} % of a core "
       "while busy); pairs taken {}, dropped while busy {}, skipped for |dF| too small or no force sample "
@@ -182,7 +181,12 @@ void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, dou
       stage.published(), simulated_s, stage.published() > 1 ? (stage.published() - 1) / span : 0.0,
       stage.warm_maps(), stage.mean_ms_per_map(), 1000.0 / stage.mean_ms_per_map(),
       stage.mean_cpu_ms_per_map(), 100.0 * stage.mean_cpu_ms_per_map() / stage.mean_ms_per_map(),
-      stage.taken(), stage.dropped_busy(), stage.skipped_force(), stage.failed()));
+      stage.taken(), stage.dropped_busy(), stage.skipped_force(), stage.failed());
+}
+
+void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, double simulated_s,
+                   std::vector<std::string>& notes) {
+  notes.push_back(modulus_stage_note(stage, simulated_s));
   const auto vs = [](double est, double tru) {
     return std::isfinite(est) && std::isfinite(tru) && tru > 0.0
                ? fmt::format("{} kPa (true {}, {:+.1f} %)", kpa(est), kpa(tru), 100.0 * (est / tru - 1.0))

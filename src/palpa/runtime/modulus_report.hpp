@@ -120,6 +120,10 @@ private:
 };
 
 /// Lines for report.md: the stage's rate, cost and drops, and each snapshot's comparison.
+/// The stage's line of the report: maps published and their rate, time and
+/// CPU per map, pairs taken, dropped, skipped, failed (palpa sim and run).
+[[nodiscard]] std::string modulus_stage_note(const ModulusStage& stage, double simulated_s);
+
 void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, double simulated_s,
                    std::vector<std::string>& notes);
 

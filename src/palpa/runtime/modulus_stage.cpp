@@ -35,10 +35,12 @@ PublishedModulus empty_slot(const io::FloatMap& modulus_tpl) {
 } // namespace
 
 ModulusStage::ModulusStage(const ModulusSetup& setup, const io::RfFrame& frame_template,
-                           const io::FloatMap& strain_template, const ForceHistory& forces, bool realtime)
+                           const io::FloatMap& strain_template, const ForceHistory& forces, bool realtime,
+                           FrameClock clock)
     : setup_(setup), params_(indenter_of(setup, frame_template)), forces_(forces), realtime_(realtime),
-      ws_(params_, {frame_template.geometry, frame_template.lines}, strain_template),
-      frame_stamps_(kStampRing, std::numeric_limits<double>::quiet_NaN()), strain_in_(strain_template),
+      clock_(clock), ws_(params_, {frame_template.geometry, frame_template.lines}, strain_template),
+      frame_stamps_(kStampRing, std::numeric_limits<double>::quiet_NaN()),
+      force_stamps_(kStampRing, std::numeric_limits<double>::quiet_NaN()), strain_in_(strain_template),
       buffer_(empty_slot(ws_.modulus)), stage_([this] { run(); }) {}
 
 double ModulusStage::mean_ms_per_map() const noexcept {
@@ -106,9 +108,18 @@ void ModulusStage::collect() {
   }
 }
 
+void ModulusStage::taken(std::uint64_t push_index, double clock_s) noexcept {
+  if (clock_ == FrameClock::taken) {
+    force_stamps_[push_index % kStampRing] = clock_s;
+  }
+}
+
 void ModulusStage::on_frame(const ImagingFrame& f) {
-  const double t = f.rf.timestamp_s;
+  const double t = f.rf.timestamp_s; // the pairing's and the map's time (the elastogram's)
   frame_stamps_[f.push_index % kStampRing] = t;
+  if (clock_ == FrameClock::frame) {
+    force_stamps_[f.push_index % kStampRing] = t;
+  }
   const double period = 1.0 / setup_.rate_hz;
   constexpr double kEps = 1e-9;
   if (in_flight_ && (realtime_ ? !stage_.busy() : t + kEps >= job_.timestamp_s + period)) {
@@ -121,10 +132,12 @@ void ModulusStage::on_frame(const ImagingFrame& f) {
     ++dropped_busy_; // paced: the stage is still busy with the last pair
     return;
   }
-  const double t_pre = f.push_index - f.pre_push < kStampRing ? frame_stamps_[f.pre_push % kStampRing]
-                                                              : std::numeric_limits<double>::quiet_NaN();
-  const double f_pre = forces_.mean(t_pre, setup_.force_window_s);
-  const double f_post = forces_.mean(t, setup_.force_window_s);
+  const bool held = f.push_index - f.pre_push < kStampRing;
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  const double t_pre = held ? frame_stamps_[f.pre_push % kStampRing] : kNaN;
+  const double f_pre =
+      forces_.mean(held ? force_stamps_[f.pre_push % kStampRing] : kNaN, setup_.force_window_s);
+  const double f_post = forces_.mean(force_stamps_[f.push_index % kStampRing], setup_.force_window_s);
   if (!(std::isfinite(f_pre) && std::isfinite(f_post)) ||
       !(std::abs(f_post - f_pre) >= setup_.min_force_increment_N)) {
     ++skipped_force_;

@@ -13,7 +13,13 @@
 /// control loop's ForceHistory (force_history.hpp: written at 1 kHz by the
 /// control thread, read here lock-free) at the pre and post frames' stamps:
 /// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre), each the mean over
-/// ± force_window_s of the stamp. Maps start warm from the previous one
+/// ± force_window_s of the stamp. Which stamp: FrameClock::frame, the RF
+/// frame's own (palpa sim: the world's frames and force samples share its
+/// clock); FrameClock::taken, the time the product took the frame, on the
+/// force sensor's clock (palpa run: a scanner stamps its frames on its own
+/// clock, the sensor's samples are stamped on arrival; the frame's
+/// acquisition latency, a frame period at most, is not compensated, and it
+/// cancels in ΔF but for the force's change over it). Maps start warm from the previous one
 /// but every cold_start_every-th (modulus_setup.hpp). A published elastogram is
 /// taken when at least 1/rate_hz of frame time has passed since the last one
 /// taken and |ΔF| ≥ min_force_increment_N; the strain map is copied into the
@@ -68,8 +74,10 @@ public:
   /// the grid of `strain_template` from frames like `frame_template` (its
   /// probe arc and aperture are the indenter's). Throws std::invalid_argument
   /// on bad parameters.
+  enum class FrameClock : std::uint8_t { frame, taken };
   ModulusStage(const ModulusSetup& setup, const io::RfFrame& frame_template,
-               const io::FloatMap& strain_template, const ForceHistory& forces, bool realtime);
+               const io::FloatMap& strain_template, const ForceHistory& forces, bool realtime,
+               FrameClock clock = FrameClock::frame);
   ModulusStage(const ModulusStage&) = delete;
   ModulusStage& operator=(const ModulusStage&) = delete;
   ModulusStage(ModulusStage&&) = delete;
@@ -80,6 +88,10 @@ public:
   /// allocate, throw): e.g. the run folder's modulus snapshots.
   void on_published(std::function<void(const PublishedModulus&)> f) { on_published_ = std::move(f); }
 
+  /// FrameClock::taken: the frame of push order `push_index` was taken at
+  /// `clock_s` (the force history's clock). Owner thread, before that
+  /// frame is pushed (the imaging stage idle: ordered by its hand-over).
+  void taken(std::uint64_t push_index, double clock_s) noexcept;
   /// Imaging thread (ImagingObserver).
   void on_frame(const ImagingFrame& f) override;
   /// Imaging side, at the end of the run: waits for the reconstruction in
@@ -117,8 +129,10 @@ private:
   mechanics::ModulusParams params_;
   const ForceHistory& forces_;
   bool realtime_;
+  FrameClock clock_;
   mechanics::ModulusWorkspace ws_;
-  std::vector<double> frame_stamps_; ///< by push order, ring
+  std::vector<double> frame_stamps_; ///< by push order, ring: the frames' own stamps
+  std::vector<double> force_stamps_; ///< the same frames on the force history's clock (FrameClock)
   // Stage input (the stage's between submit and collect).
   io::FloatMap strain_in_;
   PublishedModulus job_{};

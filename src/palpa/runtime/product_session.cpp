@@ -12,9 +12,13 @@
 
 #include <fmt/format.h>
 
+#include "palpa/io/metaimage.hpp"
 #include "palpa/kinematics/robot_kinematics.hpp"
 #include "palpa/runtime/control_loop.hpp"
+#include "palpa/runtime/force_history.hpp"
 #include "palpa/runtime/imaging.hpp"
+#include "palpa/runtime/modulus_report.hpp"
+#include "palpa/runtime/modulus_stage.hpp"
 #include "palpa/runtime/product_timeline.hpp"
 #include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/report.hpp"
@@ -90,8 +94,9 @@ struct ScriptAlignment {
 /// the script is).
 class RealClockWorld final : public TimelineWorld {
 public:
-  RealClockWorld(const DeviceClock& c, const ScriptAlignment& a, RfRecordingObserver* rf_rec)
-      : clock_(c), align_(a), rf_rec_(rf_rec) {}
+  RealClockWorld(const DeviceClock& c, const ScriptAlignment& a, RfRecordingObserver* rf_rec,
+                 ModulusStage* modulus)
+      : clock_(c), align_(a), rf_rec_(rf_rec), modulus_(modulus) {}
   [[nodiscard]] double clock(double /*t*/) noexcept override { return clock_.now(); }
   /// `--record-rf`: the robot's measured pose and the force at the control
   /// tick that took the frame (the scanner's acquisition latency, a frame
@@ -100,6 +105,9 @@ public:
                    Mode /*mode*/) noexcept override {
     if (rf_rec_ != nullptr) {
       rf_rec_->taken(push_index, br_M_cp, f_meas_N);
+    }
+    if (modulus_ != nullptr) { // the frame's time on the force samples' clock (ModulusStage::FrameClock)
+      modulus_->taken(push_index, clock_.now());
     }
   }
   [[nodiscard]] double script_time(double t) const noexcept override {
@@ -117,6 +125,7 @@ private:
   const DeviceClock& clock_;
   const ScriptAlignment& align_;
   RfRecordingObserver* rf_rec_;
+  ModulusStage* modulus_;
 };
 
 /// The product-side operator of `palpa run` without the console: palpation
@@ -361,10 +370,10 @@ void check_inputs(const ProductSetup& product, const std::string& source, const 
         ": supervisor.workspace_min_br and supervisor.workspace_max_br: required by palpa run (the "
         "robot's allowed box in its base frame, m; palpa sim derives it from the simulated phantom)");
   }
-  if (product.modulus.enabled) {
-    throw io::ConfigError(source +
-                          ": modulus.enabled = true: the live modulus stage is not available in palpa "
-                          "run yet (palpa sim only)");
+  if (product.modulus.enabled && d.scanner.device == nullptr) {
+    throw io::ConfigError(
+        source + ": modulus.enabled = true: the live modulus stage needs the scanner's strain, and the "
+                 "devices file has none (scanner.backend: none)");
   }
   if (opt.seed) {
     throw std::invalid_argument("run: --seed is palpa sim's");
@@ -402,6 +411,20 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
     rf_rec = std::make_unique<RfRecordingObserver>(opt.record_rf, frame_tpl);
     imaging->add_observer(*rf_rec);
   }
+  // The live modulus stage (modulus.enabled): the measured force from the
+  // control loop's ForceHistory at the times the frames were taken.
+  ForceHistory forces;
+  std::unique_ptr<ModulusStage> modulus;
+  if (product.modulus.enabled) {
+    modulus = std::make_unique<ModulusStage>(product.modulus, frame_tpl, strain_tpl, forces, true,
+                                             ModulusStage::FrameClock::taken);
+    imaging->add_observer(*modulus);
+    modulus->on_published([&obs = opt.observers](const PublishedModulus& m) {
+      for (SessionObserver* o : obs) {
+        o->on_modulus(m);
+      }
+    });
+  }
   SessionConfig view_cfg; // observers see the product's sections (the world's stay at their defaults)
   view_cfg.source = source;
   view_cfg.product = product;
@@ -409,7 +432,7 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
   AbsentHaptic absent_haptic;
   hw::HapticDevice* handler = nullptr;
   for (SessionObserver* obs : opt.observers) {
-    obs->on_configured({view_cfg, *kin, frame_tpl, strain_tpl, 0.0});
+    obs->on_configured({view_cfg, *kin, frame_tpl, strain_tpl, 0.0, modulus != nullptr});
     if (ImagingObserver* io = obs->imaging_observer(); io != nullptr) {
       if (!imaging) {
         throw std::invalid_argument("run: an observer needs RF frames but the devices have no scanner");
@@ -453,15 +476,17 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
       product_config(product, start.br_M_cp, calib),
       LoopDevices{*devices.robot.device, *devices.force.device, haptic_present ? *haptic : absent_haptic},
       imaging ? imaging_geometry(run.roi_start_depth_m, frame_tpl, strain_tpl) : no_imaging_geometry());
+  loop.log_forces(&forces);
   DeviceStatuses statuses(devices, haptic_present);
   SessionOptions topt = opt;
   topt.observers.push_back(&statuses);
   ScriptAlignment align;
   align.script = run.script ? &*run.script : nullptr;
-  RealClockWorld world(clock, align, rf_rec.get());
+  RealClockWorld world(clock, align, rf_rec.get(), modulus.get());
   RunOperator op(run.palpation_start_s, align);
-  ProductTimeline timeline(run_timeline_setup(product, run, opt), topt, world, loop,
-                           {imaging.get(), imaging ? devices.scanner.device : nullptr, nullptr, nullptr}, op);
+  ProductTimeline timeline(
+      run_timeline_setup(product, run, opt), topt, world, loop,
+      {imaging.get(), imaging ? devices.scanner.device : nullptr, nullptr, modulus.get()}, op);
   timeline.run();
   active.deactivate(); // 4. the backends leave the devices safe
   timeline.telemetry().close();
@@ -513,6 +538,9 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
   if (timeline.interrupted()) {
     d.notes.push_back(fmt::format("interrupted at t = {:.3f} s (controlled stop)", run_s));
   }
+  if (modulus) {
+    d.notes.push_back(modulus_stage_note(*modulus, run_s));
+  }
   if (rf_rec) {
     rf_rec->close(d.notes);
   }
@@ -538,6 +566,13 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
   r.files.insert(r.files.end(), figures.begin(), figures.end());
   if (rf_rec) {
     r.files.push_back(opt.record_rf.string());
+  }
+  // The last map, E in Pa on the strain grid (palpa sim's layout); this is
+  // the control thread, the latest-value buffer's reader.
+  if (const PublishedModulus* last = modulus ? modulus->latest() : nullptr) {
+    std::filesystem::create_directories(opt.out_dir / "modulus");
+    io::write(opt.out_dir / "modulus" / "last.mhd", last->modulus);
+    r.files.emplace_back("modulus/last.mhd");
   }
   return r;
 }

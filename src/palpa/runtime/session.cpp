@@ -297,11 +297,13 @@ void add_notes(const RunFacts& f, bool realtime, ReportData& d) {
     const int nice_error = f.world.rf_nice_error();
     d.notes.push_back(
         nice_error == 0
-            ? fmt::format("real time: the world's RF synthesis threads at nice {} (session.world_rf_nice; the "
-                          "product's imaging and modulus threads at nice 0)",
-                          f.cfg.world.rf_nice)
+            ? fmt::format(
+                  "real time: the world's RF synthesis threads at nice {} (session.world_rf_nice; the "
+                  "product's imaging and modulus threads at nice 0)",
+                  f.cfg.world.rf_nice)
             : fmt::format("real time: the world's RF synthesis threads could not be set to nice {}: {} ({})",
-                          f.cfg.world.rf_nice, std::strerror(nice_error), nice_error)); // NOLINT(concurrency-mt-unsafe)
+                          f.cfg.world.rf_nice, std::strerror(nice_error),
+                          nice_error)); // NOLINT(concurrency-mt-unsafe)
   }
   hooks.reactions().notes(d.notes);
   if (tl.interrupted()) {

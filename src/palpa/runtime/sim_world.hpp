@@ -97,7 +97,7 @@ private:
   std::uint64_t gen_ = 0;      ///< step offered (under m_)
   std::uint64_t finished_ = 0; ///< step the helper finished (under m_)
   bool quit_ = false;
-  std::optional<int> nice_; ///< a nice value for the helper not yet applied (under m_)
+  std::optional<int> nice_;         ///< a nice value for the helper not yet applied (under m_)
   sim::RfSimulator* sim_ = nullptr; ///< the step's frame (under m_)
   io::RfFrame* out_ = nullptr;
   bool finish_ = false;

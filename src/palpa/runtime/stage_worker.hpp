@@ -105,7 +105,7 @@ private:
   std::condition_variable cv_;
   bool pending_ = false, busy_ = false, quit_ = false;
   std::optional<int> nice_wanted_; // under m_: a change not yet applied
-  int nice_error_ = 0;              // under m_
+  int nice_error_ = 0;             // under m_
   std::exception_ptr error_;
   std::thread thread_;
 };

@@ -245,6 +245,7 @@ void WorldStation::rf_boundary(double clock, WorldStationResult& r) noexcept {
 WorldStationResult WorldStation::run(double duration_s, const std::atomic<bool>* stop,
                                      std::ostream* progress) {
   WorldStationResult r;
+  world_->set_rf_nice(cfg_.world.rf_nice); // paced: the world's RF below the product's stages (WorldSetup)
   if (p_.realtime) {
     r.realtime = make_current_thread_realtime(cfg_.product.realtime);
     if (progress != nullptr) {
