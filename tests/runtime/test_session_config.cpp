@@ -54,6 +54,8 @@ TEST(SessionConfig, PaperScenarioLoadsWithItsStatedValues) {
       elasto::Method::robust);
   EXPECT_EQ(c.world.scenario.probe.samples, 5120);
   EXPECT_TRUE(c.world.faults.empty());
+  EXPECT_EQ(c.world.rf_nice, 10); // paced: the world's RF below the product's stages
+  EXPECT_EQ(runtime::load_session_config(kScenario, {{"session.world_rf_nice", "0"}}).world.rf_nice, 0);
   // The session ends after the last repetition.
   EXPECT_GE(c.duration_s, c.world.timeline.haptic_path.start_s + c.world.timeline.haptic_path.duration_s());
 }
@@ -127,6 +129,8 @@ TEST(SessionConfig, NewOptionsAreRangeCheckedByKey) {
            Case{"recorder.idle_sleep_s", "0", "recorder.idle_sleep_s"},
            Case{"recorder.log_period_s", "0", "recorder.log_period_s"},
            Case{"console.handler_timeout_s", "5", "console.handler_timeout_s"},
+           Case{"session.world_rf_nice", "20", "session.world_rf_nice"},
+           Case{"session.world_rf_nice", "-1", "session.world_rf_nice"},
            // The sections that mixed the world and the product are gone: a
            // file that still has them is told which keys exist.
            Case{"haptic.k_min_N_per_m", "100", "one of the keys"},

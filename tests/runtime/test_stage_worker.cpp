@@ -2,6 +2,7 @@
 // the normal build and under ThreadSanitizer (scripts/tsan.sh), which checks
 // that the submit()/wait() hand-over orders every access to the data the
 // owner and the work share (plain, non-atomic data below, on purpose).
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -162,4 +163,25 @@ TEST(StageWorker, DestructionWhileIdleJoinsWithoutRunningTheWork) {
     w.wait();
   } // destroyed right after a run, idle
   EXPECT_EQ(runs.load(), 50);
+}
+
+// set_nice: the stage's own thread takes the nice value before its next
+// work (the owner's stays as it was); raising it is always allowed.
+TEST(StageWorker, SetNiceChangesOnlyTheStagesThread) {
+  const int owner = palpa::runtime::current_thread_nice();
+  int seen = -100; // plain int: ordered by the hand-over
+  StageWorker w([&] { seen = palpa::runtime::current_thread_nice(); });
+  w.submit();
+  w.wait();
+  EXPECT_EQ(seen, owner);
+  const int wanted = std::min(19, owner + 7);
+  w.set_nice(wanted);
+  w.submit();
+  w.wait();
+  EXPECT_EQ(w.nice_error(), 0);
+  EXPECT_EQ(seen, wanted);
+  EXPECT_EQ(palpa::runtime::current_thread_nice(), owner);
+  w.submit(); // kept for the later work
+  w.wait();
+  EXPECT_EQ(seen, wanted);
 }
