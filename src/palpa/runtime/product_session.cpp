@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <memory>
 #include <stdexcept>
+#include <string>
 #include <thread>
 #include <utility>
 
@@ -384,6 +385,50 @@ void check_inputs(const ProductSetup& product, const std::string& source, const 
   }
 }
 
+/// The timeline's start on the system clock, to relate the run to events
+/// outside it (e.g. scripts/netns_stations.sh's link cuts).
+std::string unix_start_note(WallClock::time_point wall0) {
+  const auto since_start = WallClock::now() - wall0;
+  const double unix_now =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  return fmt::format("timeline t = 0 at unix time {:.6f} s",
+                     unix_now - std::chrono::duration<double>(since_start).count());
+}
+
+/// The live modulus stage (modulus.enabled, else null) on the imaging
+/// pipeline's elastograms: the measured force from the control loop's
+/// ForceHistory at the times the frames were taken (the scanner's stamps are
+/// on its own clock), its maps to the observers.
+std::unique_ptr<ModulusStage> make_modulus_stage(const ProductSetup& product, ImagingPipeline* imaging,
+                                                 const io::RfFrame& frame_tpl, const io::FloatMap& strain_tpl,
+                                                 const ForceHistory& forces, const SessionOptions& opt) {
+  if (!product.modulus.enabled || imaging == nullptr) { // no scanner: refused by check_inputs
+    return nullptr;
+  }
+  auto m = std::make_unique<ModulusStage>(product.modulus, frame_tpl, strain_tpl, forces, true,
+                                          ModulusStage::FrameClock::taken);
+  imaging->add_observer(*m);
+  m->on_published([&obs = opt.observers](const PublishedModulus& p) {
+    for (SessionObserver* o : obs) {
+      o->on_modulus(p);
+    }
+  });
+  return m;
+}
+
+/// The last published map, E in Pa on the strain grid (palpa sim's layout),
+/// as out/modulus/last.mhd; false if none was published. The caller is the
+/// control thread (the latest-value buffer's reader).
+bool write_last_modulus(ModulusStage& stage, const std::filesystem::path& out) {
+  const PublishedModulus* last = stage.latest();
+  if (last == nullptr) {
+    return false;
+  }
+  std::filesystem::create_directories(out / "modulus");
+  io::write(out / "modulus" / "last.mhd", last->modulus);
+  return true;
+}
+
 } // namespace
 
 ProductRunResult run_product_session(const ProductSetup& product, const std::string& source,
@@ -411,20 +456,9 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
     rf_rec = std::make_unique<RfRecordingObserver>(opt.record_rf, frame_tpl);
     imaging->add_observer(*rf_rec);
   }
-  // The live modulus stage (modulus.enabled): the measured force from the
-  // control loop's ForceHistory at the times the frames were taken.
   ForceHistory forces;
-  std::unique_ptr<ModulusStage> modulus;
-  if (product.modulus.enabled) {
-    modulus = std::make_unique<ModulusStage>(product.modulus, frame_tpl, strain_tpl, forces, true,
-                                             ModulusStage::FrameClock::taken);
-    imaging->add_observer(*modulus);
-    modulus->on_published([&obs = opt.observers](const PublishedModulus& m) {
-      for (SessionObserver* o : obs) {
-        o->on_modulus(m);
-      }
-    });
-  }
+  const std::unique_ptr<ModulusStage> modulus =
+      make_modulus_stage(product, imaging.get(), frame_tpl, strain_tpl, forces, opt);
   SessionConfig view_cfg; // observers see the product's sections (the world's stay at their defaults)
   view_cfg.source = source;
   view_cfg.product = product;
@@ -516,15 +550,7 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
                                   "dropped): {}; elastograms not published: {}",
                                   timeline.frames_taken(), timeline.elasto_skipped, imaging->rejected()));
   }
-  {
-    // The timeline's start on the system clock, to relate the run to events
-    // outside it (e.g. scripts/netns_stations.sh's link cuts).
-    const auto since_start = WallClock::now() - timeline.wall0();
-    const double unix_now =
-        std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-    d.notes.push_back(fmt::format("timeline t = 0 at unix time {:.6f} s",
-                                  unix_now - std::chrono::duration<double>(since_start).count()));
-  }
+  d.notes.push_back(unix_start_note(timeline.wall0()));
   if (run.script) {
     const auto seen = [](double at, double script_s) {
       return std::isfinite(at) ? fmt::format("seen at t = {:.3f} s (script {:.3f} s)", at, script_s)
@@ -567,11 +593,7 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
   if (rf_rec) {
     r.files.push_back(opt.record_rf.string());
   }
-  // The last map, E in Pa on the strain grid (palpa sim's layout); this is
-  // the control thread, the latest-value buffer's reader.
-  if (const PublishedModulus* last = modulus ? modulus->latest() : nullptr) {
-    std::filesystem::create_directories(opt.out_dir / "modulus");
-    io::write(opt.out_dir / "modulus" / "last.mhd", last->modulus);
+  if (modulus && write_last_modulus(*modulus, opt.out_dir)) {
     r.files.emplace_back("modulus/last.mhd");
   }
   return r;
