@@ -12,6 +12,6 @@ target_link_libraries(test_run_modulus PRIVATE palpa::world_station GTest::gtest
 target_compile_definitions(test_run_modulus PRIVATE
   PALPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}" PALPA_BINARY_DIR="${PROJECT_BINARY_DIR}")
 palpa_warnings(test_run_modulus)
-add_test(NAME RunDevices.ModulusStageOnAWorldStationsForceAndRfMeetsTheBackgroundBar COMMAND test_run_modulus)
-set_tests_properties(RunDevices.ModulusStageOnAWorldStationsForceAndRfMeetsTheBackgroundBar PROPERTIES
+add_test(NAME RunDevices.ModulusStageOnAWorldStationsForceAndRfIsStifferOverEveryInclusion COMMAND test_run_modulus)
+set_tests_properties(RunDevices.ModulusStageOnAWorldStationsForceAndRfIsStifferOverEveryInclusion PROPERTIES
   ENVIRONMENT "PALPA_SOURCE_DIR=${PROJECT_SOURCE_DIR}" RUN_SERIAL TRUE TIMEOUT 180)
