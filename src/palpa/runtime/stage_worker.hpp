@@ -11,7 +11,7 @@
 /// set_nice() changes its own nice value (realtime.hpp
 /// set_current_thread_nice) before its next work, e.g. the simulated
 /// world's RF synthesis below the product's stages in paced runs
-/// (session.world_nice, session.cpp).
+/// (session.world_rf_nice, session.cpp).
 
 #include <condition_variable>
 #include <exception>
