@@ -157,7 +157,7 @@ public:
   [[nodiscard]] bool rf_pending() const noexcept { return rf_pending_; }
   [[nodiscard]] bool rf_busy() { return rf_stage_.busy(); }
   /// The RF synthesis threads' nice value from the next frame on (paced
-  /// runs: session.world_nice, so that the product's stages win the cores).
+  /// runs: session.world_rf_nice, so that the product's stages win the cores).
   void set_rf_nice(int nice);
   /// 0, or the errno of the RF thread's last nice change (after rf_collect()).
   [[nodiscard]] int rf_nice_error() const { return rf_stage_.nice_error(); }
