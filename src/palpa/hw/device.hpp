@@ -6,6 +6,8 @@
 /// never block. Status codes, not exceptions, report cyclic failures.
 
 #include <cstdint>
+#include <string>
+#include <vector>
 
 namespace palpa::hw {
 
@@ -30,7 +32,19 @@ enum class Status : std::uint8_t {
   return "unknown";
 }
 
-/// Base of all devices: one non-copyable object per physical device.
+/// One outgoing stream of a device backend at the end of a run (e.g. a DDS
+/// publisher's writer thread, transport/ros2/pubsub.hpp), for the report.
+struct WriterStats {
+  std::string name;               ///< e.g. "ros2 /forward_velocity_controller/commands"
+  std::uint64_t written = 0;      ///< values handed to the middleware
+  std::uint64_t dropped = 0;      ///< refused by a full queue (the cyclic caller never waits)
+  std::uint64_t write_errors = 0; ///< refused by the middleware
+  double max_write_us = 0.0;      ///< longest single write call
+  double max_queue_us = 0.0;      ///< longest time a value waited between publish and its write
+  double max_write_cpu_us = 0.0;  ///< the thread's CPU time during the longest write (less: it waited)
+  std::uint64_t slow_writes = 0;  ///< write calls longer than 1 ms
+  bool realtime = false;          ///< the writer thread ran SCHED_FIFO
+};
 class Device {
 public:
   Device() = default;
@@ -46,6 +60,8 @@ public:
   virtual void activate() = 0;
   /// Not real-time safe. Stops the cyclic exchange; the device is left safe.
   virtual void deactivate() = 0;
+  /// Not real-time safe. Appends the device's outgoing streams' counters (none by default).
+  virtual void writer_stats(std::vector<WriterStats>& /*out*/) const {}
 };
 
 } // namespace palpa::hw

@@ -411,6 +411,19 @@ void write_summary_json(const fs::path& file, const SessionMetrics& m, const Rep
   }
   j["snapshots"] = snaps;
   j["notes"] = d.notes;
+  Json writers = Json::array();
+  for (const hw::WriterStats& w : d.writers) {
+    writers.push_back({{"name", w.name},
+                       {"written", w.written},
+                       {"dropped", w.dropped},
+                       {"write_errors", w.write_errors},
+                       {"max_write_us", num(w.max_write_us)},
+                       {"max_queue_us", num(w.max_queue_us)},
+                       {"max_write_cpu_us", num(w.max_write_cpu_us)},
+                       {"slow_writes", w.slow_writes},
+                       {"realtime", w.realtime}});
+  }
+  j["publishers"] = writers;
 
   std::ofstream os = open_for_writing(file);
   os << j.dump(2) << '\n';

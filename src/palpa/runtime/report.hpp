@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "palpa/hw/device.hpp"
 #include "palpa/runtime/session_metrics.hpp"
 #include "palpa/runtime/supervisor.hpp"
 
@@ -72,7 +73,8 @@ struct ReportData {
   std::vector<std::string> mode_log; ///< "t=13.002 s palpation -> teleoperation (button_teleoperation)"
   std::vector<std::string> faults;   ///< empty = none
   std::vector<SnapshotInfo> snapshots;
-  std::vector<std::string> notes; ///< free lines (e.g. why T was chosen)
+  std::vector<std::string> notes;       ///< free lines (e.g. why T was chosen)
+  std::vector<hw::WriterStats> writers; ///< the devices' outgoing streams (palpa run; empty in palpa sim)
 };
 
 /// simulated_s / wall_s, NaN when wall_s is not > 0.
@@ -83,7 +85,9 @@ struct ReportData {
 /// teleop_convergence_s (list, null = did not converge), haptic_max_sd_N,
 /// haptic_max_sd_position, haptic_complete_repetitions, snre, cnr_db,
 /// strain_nrmse, truth_snre, truth_cnr_db,
-/// realtime_factor, the ReportData fields under their own names, and the
+/// realtime_factor, publishers (ReportData::writers: name, written, dropped,
+/// write_errors, max_write_us, max_queue_us, slow_writes, realtime),
+/// the ReportData fields under their own names, and the
 /// paper's reference values (paper_*). Every NaN/inf is written as null.
 void write_summary_json(const std::filesystem::path& file, const SessionMetrics& m, const ReportData& d);
 

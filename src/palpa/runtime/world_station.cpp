@@ -63,6 +63,20 @@ struct WorldStation::Topics {
     n += buttons ? buttons->dropped() : 0U;
     return n;
   }
+  void stats(std::vector<hw::WriterStats>& out) const {
+    if (joint_states) {
+      out.push_back(joint_states->stats());
+    }
+    if (wrench) {
+      out.push_back(wrench->stats());
+    }
+    if (pose) {
+      out.push_back(pose->stats());
+    }
+    if (buttons) {
+      out.push_back(buttons->stats());
+    }
+  }
 };
 
 WorldStation::WorldStation(const SessionConfig& cfg, WorldStationParams p)
@@ -319,6 +333,7 @@ WorldStationResult WorldStation::run(double duration_s, const std::atomic<bool>*
   r.simulated_s = static_cast<double>(r.ticks) * dt_;
   r.wall_s = std::chrono::duration<double>(WallClock::now() - wall0).count();
   r.publish_dropped = topics_->dropped();
+  topics_->stats(r.writers);
   r.rf_ms_per_frame = world_->rf_ms_per_frame();
   return r;
 }

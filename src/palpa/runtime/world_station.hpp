@@ -47,7 +47,9 @@
 #include <iosfwd>
 #include <memory>
 #include <string>
+#include <vector>
 
+#include "palpa/hw/device.hpp"
 #include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/session_config.hpp"
 #include "palpa/runtime/sim_world.hpp"
@@ -85,6 +87,7 @@ struct WorldStationResult {
   std::uint64_t velocity_commands = 0, twist_commands = 0, bad_commands = 0, force_commands = 0;
   std::uint64_t joint_states = 0, wrenches = 0, poses = 0; ///< published
   std::uint64_t publish_dropped = 0;                       ///< publisher rings full
+  std::vector<hw::WriterStats> writers;                    ///< each publisher's counters and timings
   int rf_frames = 0;                                       ///< served
   long rf_skipped = 0;          ///< frame boundaries where the synthesis was still busy
   double rf_ms_per_frame = 0.0; ///< mean wall time of one frame's synthesis (and FEM re-solve)

@@ -121,4 +121,13 @@ hw::Status Ros2Haptic::write_force(double /*now_s*/, double fz_N) noexcept {
   return hw::Status::ok;
 }
 
+void Ros2Haptic::writer_stats(std::vector<hw::WriterStats>& out) const {
+  if (force_pub_) {
+    out.push_back(force_pub_->stats());
+  }
+  if (array_pub_) {
+    out.push_back(array_pub_->stats());
+  }
+}
+
 } // namespace palpa::transport::ros2

@@ -59,6 +59,8 @@ public:
   void configure() override;
   void activate() override { active_ = true; }
   void deactivate() override;
+  /// The force publisher's counters and timings.
+  void writer_stats(std::vector<hw::WriterStats>& out) const override;
   [[nodiscard]] hw::Status read(double now_s, hw::HapticState& out) noexcept override;
   [[nodiscard]] hw::Status write_force(double now_s, double fz_N) noexcept override;
 

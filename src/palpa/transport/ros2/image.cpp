@@ -118,7 +118,7 @@ ImageSlot* ImagePublisher::claim() noexcept {
     return &slots_[claimed_];
   }
   if (!free_.try_pop(claimed_)) {
-    dropped_.fetch_add(1, std::memory_order_relaxed);
+    counters_.drop();
     return nullptr;
   }
   have_claim_ = true;
@@ -130,6 +130,7 @@ void ImagePublisher::commit() noexcept {
     return;
   }
   have_claim_ = false;
+  slots_[claimed_].queued_ns = WriterCounters::now_ns();
   (void)queued_.try_push(claimed_); // cannot fail: at most `slots` indices exist
   kick_.fetch_add(1, std::memory_order_release);
   kick_.notify_one();
@@ -151,6 +152,8 @@ void ImagePublisher::run() noexcept {
     const std::uint32_t seen = kick_.load(std::memory_order_acquire);
     while (queued_.try_pop(k)) {
       ImageSlot& s = slots_[k];
+      const std::int64_t cpu = WriterCounters::thread_cpu_ns();
+      const std::int64_t start = WriterCounters::now_ns();
       bool ok = true;
       if (prepare_) {
         try {
@@ -165,7 +168,8 @@ void ImagePublisher::run() noexcept {
       } else {
         ok = false;
       }
-      (ok ? written_ : write_errors_).fetch_add(1, std::memory_order_relaxed);
+      const std::int64_t end = WriterCounters::now_ns();
+      counters_.wrote(ok, s.queued_ns, start, end, WriterCounters::thread_cpu_ns() - cpu);
       (void)free_.try_push(k);
     }
     if (stop_.load(std::memory_order_acquire)) {

@@ -58,6 +58,7 @@ struct ImageSlot {
   std::uint8_t is_bigendian = 0;
   std::vector<std::uint8_t> data; ///< capacity: the publisher's max_bytes
   std::size_t size = 0;           ///< bytes used (height × step)
+  std::int64_t queued_ns = 0;     ///< commit()'s steady clock (WriterCounters)
 };
 
 /// Bytes of a `lines` × `samples` image of `bytes_per_pixel`.
@@ -97,12 +98,13 @@ public:
   /// Producer. Queues the slot of the last successful claim() for writing.
   void commit() noexcept;
 
-  [[nodiscard]] std::uint64_t written() const noexcept { return written_.load(std::memory_order_relaxed); }
-  [[nodiscard]] std::uint64_t dropped() const noexcept { return dropped_.load(std::memory_order_relaxed); }
+  [[nodiscard]] std::uint64_t written() const noexcept { return counters_.written(); }
+  [[nodiscard]] std::uint64_t dropped() const noexcept { return counters_.dropped(); }
   /// dds_write < 0, or `prepare` refused the slot.
-  [[nodiscard]] std::uint64_t write_errors() const noexcept {
-    return write_errors_.load(std::memory_order_relaxed);
-  }
+  [[nodiscard]] std::uint64_t write_errors() const noexcept { return counters_.write_errors(); }
+  /// The writer thread's timings (pubsub.hpp; a write's time includes `prepare`).
+  [[nodiscard]] const WriterCounters& counters() const noexcept { return counters_; }
+  [[nodiscard]] hw::WriterStats stats() const { return counters_.stats(topic_, writer_realtime()); }
   /// CPU time of the writer thread so far, s (encoding, prepare and Cyclone's serialisation).
   [[nodiscard]] double writer_cpu_s() const;
   [[nodiscard]] int matched() const { return publication_matches(writer_); }
@@ -125,7 +127,7 @@ private:
   std::atomic<std::uint32_t> kick_{0};
   std::atomic<bool> stop_{false};
   std::atomic<bool> realtime_{false};
-  std::atomic<std::uint64_t> written_{0}, dropped_{0}, write_errors_{0};
+  WriterCounters counters_;
   std::thread thread_;
   pthread_t native_{};
 };

@@ -1,5 +1,7 @@
 #include "palpa/transport/ros2/pubsub.hpp"
 
+#include <chrono>
+#include <ctime>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -33,6 +35,52 @@ dds_entity_t create_topic(const Participant& p, std::string_view ros_topic,
   const std::string name = dds_topic_name(ros_topic);
   return check_entity(dds_create_topic(p.handle(), descriptor, name.c_str(), nullptr, nullptr), "topic",
                       ros_topic);
+}
+
+std::int64_t WriterCounters::now_ns() noexcept {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+std::int64_t WriterCounters::thread_cpu_ns() noexcept {
+  timespec ts{};
+  if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) != 0) {
+    return 0;
+  }
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+void WriterCounters::wrote(bool ok, std::int64_t queued_ns, std::int64_t start_ns, std::int64_t end_ns,
+                           std::int64_t cpu_ns) noexcept {
+  (ok ? written_ : write_errors_).fetch_add(1, std::memory_order_relaxed);
+  // This thread alone stores the maxima: a load and a store, no CAS loop.
+  const std::int64_t w = end_ns - start_ns;
+  if (w > max_write_ns_.load(std::memory_order_relaxed)) {
+    max_write_ns_.store(w, std::memory_order_relaxed);
+    max_write_cpu_ns_.store(cpu_ns, std::memory_order_relaxed);
+  }
+  if (w > kSlowWriteNs) {
+    slow_.fetch_add(1, std::memory_order_relaxed);
+  }
+  const std::int64_t q = start_ns - queued_ns;
+  if (q > max_queue_ns_.load(std::memory_order_relaxed)) {
+    max_queue_ns_.store(q, std::memory_order_relaxed);
+  }
+}
+
+hw::WriterStats WriterCounters::stats(std::string_view topic, bool realtime) const {
+  hw::WriterStats s;
+  s.name = fmt::format("ros2 {}", topic);
+  s.written = written();
+  s.dropped = dropped();
+  s.write_errors = write_errors();
+  s.max_write_us = max_write_us();
+  s.max_queue_us = max_queue_us();
+  s.max_write_cpu_us = max_write_cpu_us();
+  s.slow_writes = slow_writes();
+  s.realtime = realtime;
+  return s;
 }
 
 int publication_matches(dds_entity_t writer) {

@@ -19,6 +19,13 @@
 /// ring has one producer: publish() from one thread at a time (the loop's,
 /// or configure-time code while the loop is stopped).
 ///
+/// WriterCounters (both publishers here and ImagePublisher): the writer
+/// thread times every dds_write (steady clock, vDSO: no system call) and
+/// every value's wait between publish() and its write, and keeps the
+/// longest of each and the count of writes over 1 ms, as relaxed atomics
+/// only it stores: what a stalled stream did is readable at the end of a
+/// run (hw::WriterStats, summary.json's `publishers`).
+///
 /// Construction and destruction: configure time (allocate, throw, block).
 /// Publishers and subscribers are destroyed before their Participant.
 
@@ -32,6 +39,7 @@
 
 #include <dds/dds.h>
 
+#include "palpa/hw/device.hpp"
 #include "palpa/transport/ros2/domain.hpp"
 #include "palpa/transport/ros2/messages.hpp"
 #include "palpa/util/spsc_ring.hpp"
@@ -60,6 +68,46 @@ dds_entity_t check_entity(dds_entity_t rc, std::string_view what, std::string_vi
 /// Matched remote endpoints of a writer or reader (non-real-time).
 [[nodiscard]] int publication_matches(dds_entity_t writer);
 [[nodiscard]] int subscription_matches(dds_entity_t reader);
+
+/// A writer thread's counters: stored by that thread alone (relaxed atomics,
+/// wait-free), read by anyone.
+class WriterCounters final {
+public:
+  /// A write call is slow above this (1 ms: one period of the 1 kHz loop).
+  static constexpr std::int64_t kSlowWriteNs = 1'000'000;
+  /// The steady clock, ns. Real-time safe.
+  [[nodiscard]] static std::int64_t now_ns() noexcept;
+  /// The producer: a value refused by a full queue.
+  void drop() noexcept { dropped_.fetch_add(1, std::memory_order_relaxed); }
+  /// The calling thread's CPU time, ns (a system call, ~0.2 us).
+  [[nodiscard]] static std::int64_t thread_cpu_ns() noexcept;
+  /// The writer thread: one write, queued at `queued_ns`, called at `start_ns`,
+  /// back at `end_ns`, with `cpu_ns` of the thread's CPU time in between.
+  void wrote(bool ok, std::int64_t queued_ns, std::int64_t start_ns, std::int64_t end_ns,
+             std::int64_t cpu_ns) noexcept;
+  [[nodiscard]] std::uint64_t written() const noexcept { return written_.load(std::memory_order_relaxed); }
+  [[nodiscard]] std::uint64_t dropped() const noexcept { return dropped_.load(std::memory_order_relaxed); }
+  [[nodiscard]] std::uint64_t write_errors() const noexcept {
+    return write_errors_.load(std::memory_order_relaxed);
+  }
+  [[nodiscard]] std::uint64_t slow_writes() const noexcept { return slow_.load(std::memory_order_relaxed); }
+  [[nodiscard]] double max_write_us() const noexcept {
+    return 1e-3 * static_cast<double>(max_write_ns_.load(std::memory_order_relaxed));
+  }
+  [[nodiscard]] double max_queue_us() const noexcept {
+    return 1e-3 * static_cast<double>(max_queue_ns_.load(std::memory_order_relaxed));
+  }
+  /// The thread's CPU time during its longest write (≪ max_write_us: it waited, off the CPU).
+  [[nodiscard]] double max_write_cpu_us() const noexcept {
+    return 1e-3 * static_cast<double>(max_write_cpu_ns_.load(std::memory_order_relaxed));
+  }
+  /// Non-real-time: the counters as a report row named "ros2 <topic>".
+  [[nodiscard]] hw::WriterStats stats(std::string_view topic, bool realtime) const;
+
+private:
+  std::atomic<std::uint64_t> written_{0}, dropped_{0}, write_errors_{0}, slow_{0};
+  std::atomic<std::int64_t> max_write_ns_{0}, max_queue_ns_{0}, max_write_cpu_ns_{0};
+};
 
 template <class Value>
 class Publisher final {
@@ -90,8 +138,8 @@ public:
 
   /// Real-time safe: queues `v` for the writer thread; false (and counted) if the queue is full.
   bool publish(const Value& v) noexcept {
-    if (!ring_.try_push(v)) {
-      dropped_.fetch_add(1, std::memory_order_relaxed);
+    if (!ring_.try_push(Entry{v, WriterCounters::now_ns()})) {
+      counters_.drop();
       return false;
     }
     kick_.fetch_add(1, std::memory_order_release);
@@ -99,12 +147,14 @@ public:
     return true;
   }
   /// Values dropped because the queue was full, and values handed to Cyclone.
-  [[nodiscard]] std::uint64_t dropped() const noexcept { return dropped_.load(std::memory_order_relaxed); }
-  [[nodiscard]] std::uint64_t written() const noexcept { return written_.load(std::memory_order_relaxed); }
+  [[nodiscard]] std::uint64_t dropped() const noexcept { return counters_.dropped(); }
+  [[nodiscard]] std::uint64_t written() const noexcept { return counters_.written(); }
   /// Cyclone's refusals (dds_write < 0).
-  [[nodiscard]] std::uint64_t write_errors() const noexcept {
-    return write_errors_.load(std::memory_order_relaxed);
-  }
+  [[nodiscard]] std::uint64_t write_errors() const noexcept { return counters_.write_errors(); }
+  /// The writer thread's timings (WriterCounters).
+  [[nodiscard]] const WriterCounters& counters() const noexcept { return counters_; }
+  /// Non-real-time: the report row of this publisher.
+  [[nodiscard]] hw::WriterStats stats() const { return counters_.stats(topic_, writer_realtime()); }
   /// Matched readers (non-real-time).
   [[nodiscard]] int matched() const { return publication_matches(writer_); }
   [[nodiscard]] const std::string& ros_topic() const noexcept { return topic_; }
@@ -115,16 +165,16 @@ public:
 private:
   void run() noexcept {
     typename W::Msg msg{};
-    Value v{};
+    Entry e{};
     while (true) {
       const std::uint32_t seen = kick_.load(std::memory_order_acquire);
-      while (ring_.try_pop(v)) {
-        W::encode(v, msg);
-        if (dds_write(writer_, &msg) < 0) {
-          write_errors_.fetch_add(1, std::memory_order_relaxed);
-        } else {
-          written_.fetch_add(1, std::memory_order_relaxed);
-        }
+      while (ring_.try_pop(e)) {
+        W::encode(e.value, msg);
+        const std::int64_t cpu = WriterCounters::thread_cpu_ns();
+        const std::int64_t start = WriterCounters::now_ns();
+        const bool ok = dds_write(writer_, &msg) >= 0;
+        const std::int64_t end = WriterCounters::now_ns();
+        counters_.wrote(ok, e.queued_ns, start, end, WriterCounters::thread_cpu_ns() - cpu);
       }
       if (stop_.load(std::memory_order_acquire)) {
         return;
@@ -133,15 +183,17 @@ private:
     }
   }
 
+  struct Entry {
+    Value value;
+    std::int64_t queued_ns; ///< publish()'s steady clock
+  };
   std::string topic_;
-  util::SpscRing<Value> ring_;
+  util::SpscRing<Entry> ring_;
   dds_entity_t writer_ = 0;
   std::atomic<std::uint32_t> kick_{0};
   std::atomic<bool> stop_{false};
   std::atomic<bool> realtime_{false};
-  std::atomic<std::uint64_t> dropped_{0};
-  std::atomic<std::uint64_t> written_{0};
-  std::atomic<std::uint64_t> write_errors_{0};
+  WriterCounters counters_;
   std::thread thread_;
 };
 

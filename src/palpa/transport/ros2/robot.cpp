@@ -118,6 +118,15 @@ void Ros2Robot::deactivate() {
   active_ = false;
 }
 
+void Ros2Robot::writer_stats(std::vector<hw::WriterStats>& out) const {
+  if (velocity_pub_) {
+    out.push_back(velocity_pub_->stats());
+  }
+  if (twist_pub_) {
+    out.push_back(twist_pub_->stats());
+  }
+}
+
 std::uint64_t Ros2Robot::commands_dropped() const noexcept {
   return velocity_pub_ ? velocity_pub_->dropped() : (twist_pub_ ? twist_pub_->dropped() : 0U);
 }

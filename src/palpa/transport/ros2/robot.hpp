@@ -81,6 +81,8 @@ public:
   void configure() override;
   void activate() override { active_ = true; }
   void deactivate() override;
+  /// The command publisher's counters and timings.
+  void writer_stats(std::vector<hw::WriterStats>& out) const override;
 
   [[nodiscard]] hw::Status read(double now_s, hw::RobotState& out) noexcept override;
   [[nodiscard]] hw::Status write(double now_s, const hw::Vector6& v_cp) noexcept override;
