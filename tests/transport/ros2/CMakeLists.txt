@@ -13,6 +13,7 @@ palpa_add_test(test_ros2_fastdds SOURCES test_ros2_fastdds.cpp DEPS palpa::trans
 palpa_add_test(test_ros2_images SOURCES test_ros2_images.cpp DEPS palpa::transport_ros2 palpa_fastdds_peer)
 palpa_add_test(test_ros2_scanner SOURCES test_ros2_scanner.cpp DEPS palpa::transport_ros2 palpa_fastdds_peer
   palpa_test_support)
+palpa_add_test(test_ros2_stall SOURCES test_ros2_stall.cpp DEPS palpa::transport_ros2)
 palpa_add_test(test_ros2_devices SOURCES test_ros2_devices.cpp
   DEPS palpa::transport_ros2 palpa_fastdds_peer palpa_test_support)
 # The echo peer as a process of its own (bench/bench_ros2.cpp across network

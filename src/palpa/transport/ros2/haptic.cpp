@@ -48,12 +48,11 @@ void Ros2Haptic::configure() {
   force_frame_ = make_name(p_.force_frame_id, "haptic.force_frame_id");
   pose_sub_ = std::make_unique<Subscriber<PoseStampedValue>>(participant_, p_.pose_topic, p_.qos);
   joy_sub_ = std::make_unique<Subscriber<JoyValue>>(participant_, p_.buttons_topic, QosProfile::reliable);
+  // The force command: the newest is what the device must render (Delivery::latest).
   if (p_.force_message == HapticForceMessage::wrench_stamped) {
-    force_pub_ =
-        std::make_unique<Publisher<WrenchStampedValue>>(participant_, p_.force_topic, QosProfile::reliable);
+    force_pub_ = make_command_publisher<WrenchStampedValue>(participant_, p_.force_topic, p_.stale_after_s);
   } else {
-    array_pub_ =
-        std::make_unique<Publisher<Float64ArrayValue>>(participant_, p_.force_topic, QosProfile::reliable);
+    array_pub_ = make_command_publisher<Float64ArrayValue>(participant_, p_.force_topic, p_.stale_after_s);
   }
 }
 

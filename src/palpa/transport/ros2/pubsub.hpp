@@ -19,6 +19,17 @@
 /// ring has one producer: publish() from one thread at a time (the loop's,
 /// or configure-time code while the loop is stopped).
 ///
+/// Delivery::latest (a command stream: the robot's velocities, the haptic
+/// force): the newest value is what matters, as ROS 2's keep-last QoS on the
+/// wire says. publish() puts the value in a util::TripleBuffer mailbox
+/// instead of the ring; the writer thread writes the newest one it finds and
+/// a value it never took is superseded (counted), so after the writer was
+/// held up (not scheduled, or a dds_write that waited) it sends the current
+/// command, not a backlog of old ones (which a robot would execute, late).
+/// publish() then fails only when the writer has taken nothing for
+/// `stall_after` while values wait: the link is stalled (as a state older
+/// than the backend's stale_after_s is stale), not a full queue after 64 ms.
+///
 /// WriterCounters (both publishers here and ImagePublisher): the writer
 /// thread times every dds_write (steady clock, vDSO: no system call) and
 /// every value's wait between publish() and its write, and keeps the
@@ -33,11 +44,13 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <thread>
 
 #include <dds/dds.h>
+#include <fmt/format.h>
 
 #include "palpa/hw/device.hpp"
 #include "palpa/transport/ros2/domain.hpp"
@@ -109,13 +122,30 @@ private:
   std::atomic<std::int64_t> max_write_ns_{0}, max_queue_ns_{0}, max_write_cpu_ns_{0};
 };
 
+/// The ring of a Delivery::latest publisher is not used: its smallest size.
+inline constexpr std::size_t kCommandQueue = 2;
+
+/// How publish() hands values to the writer thread (above).
+enum class Delivery : std::uint8_t {
+  every_value, ///< a bounded queue, every value in order; a full queue refuses the value
+  latest,      ///< a mailbox: the newest value is written, older ones not yet taken are superseded
+};
+
 template <class Value>
 class Publisher final {
 public:
   using W = Wire<Value>;
-  /// `queue`: values buffered between publish() and the writer thread (power of two).
-  Publisher(const Participant& p, std::string_view ros_topic, QosProfile profile, std::size_t queue = 64)
-      : topic_(ros_topic), ring_(queue) {
+  /// `queue`: values buffered between publish() and the writer thread (power
+  /// of two; Delivery::every_value). `stall_after_s` (Delivery::latest, > 0):
+  /// publish() fails once values have waited this long with none taken.
+  Publisher(const Participant& p, std::string_view ros_topic, QosProfile profile, std::size_t queue = 64,
+            Delivery delivery = Delivery::every_value, double stall_after_s = 0.1)
+      : topic_(ros_topic), delivery_(delivery),
+        stall_after_ns_(static_cast<std::int64_t>(stall_after_s * 1e9)), ring_(queue) {
+    if (delivery == Delivery::latest && !(stall_after_s > 0.0 && stall_after_s <= 60.0)) {
+      throw std::invalid_argument(
+          fmt::format("ros2 publisher '{}': stall_after_s {} (expected (0, 60] s)", topic_, stall_after_s));
+    }
     const dds_entity_t topic = create_topic(p, ros_topic, W::descriptor());
     const QosPtr qos = make_qos(profile);
     writer_ = check_entity(dds_create_writer(p.handle(), topic, qos.get(), nullptr), "writer", topic_);
@@ -136,18 +166,30 @@ public:
   Publisher(Publisher&&) = delete;
   Publisher& operator=(Publisher&&) = delete;
 
-  /// Real-time safe: queues `v` for the writer thread; false (and counted) if the queue is full.
+  /// Real-time safe. every_value: queues `v` for the writer thread; false
+  /// (and counted as dropped) if the queue is full. latest: `v` becomes the
+  /// value to write; false (counted as stalled) if values have waited
+  /// longer than stall_after_s with none taken by the writer.
   bool publish(const Value& v) noexcept {
-    if (!ring_.try_push(Entry{v, WriterCounters::now_ns()})) {
+    const std::int64_t now = WriterCounters::now_ns();
+    if (delivery_ == Delivery::latest) {
+      return publish_latest(v, now);
+    }
+    if (!ring_.try_push(Entry{v, now, 0})) {
       counters_.drop();
       return false;
     }
-    kick_.fetch_add(1, std::memory_order_release);
-    kick_.notify_one();
+    kick();
     return true;
   }
-  /// Values dropped because the queue was full, and values handed to Cyclone.
+  /// Values dropped because the queue was full (every_value) or refused by a
+  /// stalled writer (latest), and values handed to Cyclone.
   [[nodiscard]] std::uint64_t dropped() const noexcept { return counters_.dropped(); }
+  /// latest: values replaced by a newer one before the writer took them.
+  [[nodiscard]] std::uint64_t superseded() const noexcept {
+    return superseded_.load(std::memory_order_relaxed);
+  }
+  [[nodiscard]] Delivery delivery() const noexcept { return delivery_; }
   [[nodiscard]] std::uint64_t written() const noexcept { return counters_.written(); }
   /// Cyclone's refusals (dds_write < 0).
   [[nodiscard]] std::uint64_t write_errors() const noexcept { return counters_.write_errors(); }
@@ -163,18 +205,64 @@ public:
   [[nodiscard]] bool writer_realtime() const noexcept { return realtime_.load(std::memory_order_relaxed); }
 
 private:
+  struct Entry {
+    Value value;
+    std::int64_t queued_ns; ///< publish()'s steady clock
+    std::uint64_t seq;      ///< latest: 1, 2, ... in publish() order
+  };
+
+  void kick() noexcept {
+    kick_.fetch_add(1, std::memory_order_release);
+    kick_.notify_one();
+  }
+
+  bool publish_latest(const Value& v, std::int64_t now) noexcept {
+    // Producer-only state: seq_ (values published), waiting_since_ (the
+    // first value not yet taken); taken_ is the writer's.
+    const bool all_taken = taken_.load(std::memory_order_acquire) == seq_;
+    if (all_taken) {
+      waiting_since_ = now;
+    }
+    const bool stalled = !all_taken && now - waiting_since_ > stall_after_ns_;
+    Entry& e = mailbox_.write_buffer();
+    e.value = v;
+    e.queued_ns = now;
+    e.seq = ++seq_;
+    mailbox_.publish();
+    kick();
+    if (stalled) {
+      counters_.drop();
+    }
+    return !stalled;
+  }
+
+  void write(const Entry& e, typename W::Msg& msg) noexcept {
+    W::encode(e.value, msg);
+    const std::int64_t cpu = WriterCounters::thread_cpu_ns();
+    const std::int64_t start = WriterCounters::now_ns();
+    const bool ok = dds_write(writer_, &msg) >= 0;
+    const std::int64_t end = WriterCounters::now_ns();
+    counters_.wrote(ok, e.queued_ns, start, end, WriterCounters::thread_cpu_ns() - cpu);
+  }
+
   void run() noexcept {
     typename W::Msg msg{};
     Entry e{};
+    std::uint64_t last = 0; // latest: the last seq taken
     while (true) {
       const std::uint32_t seen = kick_.load(std::memory_order_acquire);
-      while (ring_.try_pop(e)) {
-        W::encode(e.value, msg);
-        const std::int64_t cpu = WriterCounters::thread_cpu_ns();
-        const std::int64_t start = WriterCounters::now_ns();
-        const bool ok = dds_write(writer_, &msg) >= 0;
-        const std::int64_t end = WriterCounters::now_ns();
-        counters_.wrote(ok, e.queued_ns, start, end, WriterCounters::thread_cpu_ns() - cpu);
+      if (delivery_ == Delivery::latest) {
+        if (mailbox_.has_new()) {
+          const Entry& m = mailbox_.read();
+          superseded_.fetch_add(m.seq - last - 1, std::memory_order_relaxed);
+          last = m.seq;
+          taken_.store(m.seq, std::memory_order_release);
+          write(m, msg);
+        }
+      } else {
+        while (ring_.try_pop(e)) {
+          write(e, msg);
+        }
       }
       if (stop_.load(std::memory_order_acquire)) {
         return;
@@ -183,12 +271,15 @@ private:
     }
   }
 
-  struct Entry {
-    Value value;
-    std::int64_t queued_ns; ///< publish()'s steady clock
-  };
   std::string topic_;
+  Delivery delivery_;
+  std::int64_t stall_after_ns_;
   util::SpscRing<Entry> ring_;
+  util::TripleBuffer<Entry> mailbox_;
+  std::uint64_t seq_ = 0;               // producer
+  std::int64_t waiting_since_ = 0;      // producer
+  std::atomic<std::uint64_t> taken_{0}; // writer thread
+  std::atomic<std::uint64_t> superseded_{0};
   dds_entity_t writer_ = 0;
   std::atomic<std::uint32_t> kick_{0};
   std::atomic<bool> stop_{false};
@@ -196,6 +287,18 @@ private:
   WriterCounters counters_;
   std::thread thread_;
 };
+
+/// The publisher of a command stream (the robot's velocities or twist, the
+/// haptic force; one place for the choice): reliable as ROS 2's controllers
+/// subscribe, Delivery::latest, stalled after `stall_after_s` (the device's
+/// own staleness window: a command link that moved nothing for that long is
+/// as dead as a state that old).
+template <class Value>
+[[nodiscard]] std::unique_ptr<Publisher<Value>>
+make_command_publisher(const Participant& p, std::string_view ros_topic, double stall_after_s) {
+  return std::make_unique<Publisher<Value>>(p, ros_topic, QosProfile::reliable, kCommandQueue,
+                                            Delivery::latest, stall_after_s);
+}
 
 template <class Value>
 class Subscriber final {

@@ -102,12 +102,13 @@ void Ros2Robot::configure() {
   qdot_ = kinematics::JointVector::Zero(n);
   sub_ = std::make_unique<Subscriber<JointStateValue>>(participant_, p_.joint_states_topic,
                                                        QosProfile::reliable);
+  // Commands: the newest is what the arm must get (Delivery::latest); the
+  // command link is stalled, a fault, past the state's own staleness window.
   if (p_.command == RobotCommand::joint_velocity) {
     velocity_pub_ =
-        std::make_unique<Publisher<Float64ArrayValue>>(participant_, p_.velocity_topic, QosProfile::reliable);
+        make_command_publisher<Float64ArrayValue>(participant_, p_.velocity_topic, p_.stale_after_s);
   } else {
-    twist_pub_ =
-        std::make_unique<Publisher<TwistStampedValue>>(participant_, p_.twist_topic, QosProfile::reliable);
+    twist_pub_ = make_command_publisher<TwistStampedValue>(participant_, p_.twist_topic, p_.stale_after_s);
   }
 }
 
