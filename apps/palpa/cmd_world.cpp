@@ -125,7 +125,9 @@ void add_world(CLI::App& app, CommandList& commands) {
         r.simulated_s, r.wall_s, r.missed_periods, r.joint_states, r.wrenches, r.poses, r.rf_frames,
         r.rf_skipped, r.rf_ms_per_frame, r.publish_dropped, r.velocity_commands, r.twist_commands,
         r.bad_commands, r.force_commands, r.watchdog_ticks, r.interrupted ? ", interrupted" : "");
-    for (const hw::WriterStats& w : r.writers) {
+    std::vector<hw::WriterStats> writers;
+    station.writer_stats(writers);
+    for (const hw::WriterStats& w : writers) {
       std::cout << fmt::format(
           "world: publisher {}: {} written, {} dropped, {} write errors; longest write {:.0f} "
           "us ({:.0f} us on the CPU), longest wait in the queue {:.0f} us, {} writes over 1 ms{}\n",

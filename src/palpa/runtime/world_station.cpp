@@ -138,6 +138,10 @@ WorldStation::WorldStation(const SessionConfig& cfg, WorldStationParams p)
   }
 }
 
+void WorldStation::writer_stats(std::vector<hw::WriterStats>& out) const {
+  topics_->stats(out);
+}
+
 WorldStation::~WorldStation() {
   if (world_ && world_->rf_pending()) {
     world_->rf_collect();
@@ -333,7 +337,6 @@ WorldStationResult WorldStation::run(double duration_s, const std::atomic<bool>*
   r.simulated_s = static_cast<double>(r.ticks) * dt_;
   r.wall_s = std::chrono::duration<double>(WallClock::now() - wall0).count();
   r.publish_dropped = topics_->dropped();
-  topics_->stats(r.writers);
   r.rf_ms_per_frame = world_->rf_ms_per_frame();
   return r;
 }

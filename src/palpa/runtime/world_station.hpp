@@ -87,7 +87,6 @@ struct WorldStationResult {
   std::uint64_t velocity_commands = 0, twist_commands = 0, bad_commands = 0, force_commands = 0;
   std::uint64_t joint_states = 0, wrenches = 0, poses = 0; ///< published
   std::uint64_t publish_dropped = 0;                       ///< publisher rings full
-  std::vector<hw::WriterStats> writers;                    ///< each publisher's counters and timings
   int rf_frames = 0;                                       ///< served
   long rf_skipped = 0;          ///< frame boundaries where the synthesis was still busy
   double rf_ms_per_frame = 0.0; ///< mean wall time of one frame's synthesis (and FEM re-solve)
@@ -110,6 +109,8 @@ public:
   /// Runs the world for `duration_s` of its clock (or until `stop`), paced in
   /// real time; `progress` (may be null) gets a line every 5 s.
   WorldStationResult run(double duration_s, const std::atomic<bool>* stop, std::ostream* progress);
+  /// Not real-time: appends each publisher's counters and timings (after run()).
+  void writer_stats(std::vector<hw::WriterStats>& out) const;
 
   [[nodiscard]] SimWorld& world() noexcept { return *world_; }
   /// The RF server's port (0 when none).

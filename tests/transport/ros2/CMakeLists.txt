@@ -13,7 +13,13 @@ palpa_add_test(test_ros2_fastdds SOURCES test_ros2_fastdds.cpp DEPS palpa::trans
 palpa_add_test(test_ros2_images SOURCES test_ros2_images.cpp DEPS palpa::transport_ros2 palpa_fastdds_peer)
 palpa_add_test(test_ros2_scanner SOURCES test_ros2_scanner.cpp DEPS palpa::transport_ros2 palpa_fastdds_peer
   palpa_test_support)
-palpa_add_test(test_ros2_stall SOURCES test_ros2_stall.cpp DEPS palpa::transport_ros2)
+# The command writer stall (issue 14): Ros2StallStarved pins a SCHED_FIFO
+# spinner on CPU 0 for up to 0.4 s (root), so these run alone (RUN_SERIAL).
+add_executable(test_ros2_stall test_ros2_stall.cpp)
+target_link_libraries(test_ros2_stall PRIVATE palpa::transport_ros2 GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_ros2_stall PRIVATE PALPA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+palpa_warnings(test_ros2_stall)
+gtest_discover_tests(test_ros2_stall DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "realtime" RUN_SERIAL TRUE)
 palpa_add_test(test_ros2_devices SOURCES test_ros2_devices.cpp
   DEPS palpa::transport_ros2 palpa_fastdds_peer palpa_test_support)
 # The echo peer as a process of its own (bench/bench_ros2.cpp across network

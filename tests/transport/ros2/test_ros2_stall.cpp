@@ -190,6 +190,7 @@ struct Starved {
   std::uint64_t written = 0, superseded = 0;
   double last_received = -1.0;     ///< data[0] of the last value the reader got (the tick)
   double after_stall_first = -1.0; ///< data[0] of the first value received after the stall
+  int stall_end_tick = -1;         ///< the last tick published when the stall ended
 };
 
 // 1 s at 1 kHz; the writer thread starved from 300 ms for `stall_ms`.
@@ -208,14 +209,16 @@ Starved starve(int id, r2::Delivery delivery, int stall_ms) {
   }
   std::atomic<double> last{-1.0}, first_after{-1.0};
   std::atomic<bool> stall_over{false};
-  r2::Subscriber<r2::Float64ArrayValue> reader(p, kCommands, r2::QosProfile::reliable,
-                                               [&](const auto& m, r2::Float64ArrayValue& v) {
-                                                 r2::Wire<r2::Float64ArrayValue>::decode(m, v);
-                                                 last.store(v.data[0]);
-                                                 if (stall_over.load() && first_after.load() < 0.0) {
-                                                   first_after.store(v.data[0]);
-                                                 }
-                                               });
+  std::atomic<int> tick{-1}, stall_start_tick{-1}, stall_end_tick{-1};
+  r2::Subscriber<r2::Float64ArrayValue> reader(
+      p, kCommands, r2::QosProfile::reliable, [&](const auto& m, r2::Float64ArrayValue& v) {
+        r2::Wire<r2::Float64ArrayValue>::decode(m, v);
+        last.store(v.data[0]);
+        // (A write in flight when the stall began completes after it: skipped.)
+        if (stall_over.load() && first_after.load() < 0.0 && v.data[0] > stall_start_tick.load()) {
+          first_after.store(v.data[0]);
+        }
+      });
   // The writer thread inherits this thread's CPU (0); this thread then moves to CPU 1.
   EXPECT_TRUE(pin_to(0));
   auto pub =
@@ -234,14 +237,17 @@ Starved starve(int id, r2::Delivery delivery, int stall_ms) {
     const bool fifo = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) == 0;
     // Asleep (a SCHED_FIFO thread that yields keeps its CPU) until the stall.
     std::this_thread::sleep_until(t0 + std::chrono::milliseconds(300));
+    stall_start_tick.store(tick.load());
     const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(stall_ms);
     while (fifo && std::chrono::steady_clock::now() < end) {
     }
+    stall_end_tick.store(tick.load());
     stall_over.store(true);
   });
   for (int k = 0; k < 1000; ++k) {
     std::this_thread::sleep_until(t0 + std::chrono::milliseconds(k));
     v.data[0] = static_cast<double>(k);
+    tick.store(k);
     if (!pub->publish(v)) {
       if (out.refused++ == 0) {
         out.first_refusal_s = 1e-3 * (k - 300);
@@ -254,12 +260,13 @@ Starved starve(int id, r2::Delivery delivery, int stall_ms) {
   out.superseded = pub->superseded();
   out.last_received = last.load();
   out.after_stall_first = first_after.load();
+  out.stall_end_tick = stall_end_tick.load();
   std::printf("starved %d ms, %s: %llu refused (first %.3f s into the stall), %llu written, %llu superseded, "
-              "first value after the stall %.0f, last %.0f\n",
+              "first value after the stall %.0f (tick %d then), last %.0f\n",
               stall_ms, delivery == r2::Delivery::latest ? "latest" : "every_value",
               static_cast<unsigned long long>(out.refused), out.first_refusal_s,
               static_cast<unsigned long long>(out.written), static_cast<unsigned long long>(out.superseded),
-              out.after_stall_first, out.last_received);
+              out.after_stall_first, out.stall_end_tick, out.last_received);
   return out;
 }
 
@@ -271,15 +278,16 @@ TEST(Ros2StallStarved, ABoundedQueueRefusesCommandsWhileItsWriterIsNotScheduled)
   EXPECT_GT(s.refused, 50U); // 150 ms of commands into 64 slots
   EXPECT_NEAR(s.first_refusal_s, 0.064, 0.02);
   EXPECT_EQ(s.last_received, 999.0); // the backlog is written, in order, late
+  EXPECT_LT(s.after_stall_first, s.stall_end_tick - 50);
 }
 
 TEST(Ros2StallStarved, TheCommandPublisherRefusesNothingWithinItsWindowAndSendsTheNewestCommand) {
   const Starved s = starve(218, r2::Delivery::latest, 150);
   EXPECT_EQ(s.refused, 0U);
   EXPECT_EQ(s.last_received, 999.0);
-  // The first command written after the stall is the current one (the stall
-  // ended at tick 450 ± the scheduler), not tick ~300's backlog.
-  EXPECT_GT(s.after_stall_first, 440.0);
+  // The first command written after the stall is the current one, not the
+  // backlog from tick ~300.
+  EXPECT_GE(s.after_stall_first, s.stall_end_tick);
   EXPECT_GT(s.superseded, 100U);
   EXPECT_EQ(s.written + s.superseded, 1000U);
 }

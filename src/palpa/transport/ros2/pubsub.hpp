@@ -27,8 +27,9 @@
 /// held up (not scheduled, or a dds_write that waited) it sends the current
 /// command, not a backlog of old ones (which a robot would execute, late).
 /// publish() then fails only when the writer has taken nothing for
-/// `stall_after` while values wait: the link is stalled (as a state older
-/// than the backend's stale_after_s is stale), not a full queue after 64 ms.
+/// `stall_after` while values wait (the value is still the next one
+/// written): the link is stalled, as a state older than the backend's
+/// stale_after_s is stale; a queue of 64 failed after 64 ms.
 ///
 /// WriterCounters (both publishers here and ImagePublisher): the writer
 /// thread times every dds_write (steady clock, vDSO: no system call) and
