@@ -252,6 +252,8 @@ private:
     std::uint64_t last = 0; // latest: the last seq taken
     while (true) {
       const std::uint32_t seen = kick_.load(std::memory_order_acquire);
+      // Read before the work: a value published before the destructor's stop is still written.
+      const bool stopping = stop_.load(std::memory_order_acquire);
       if (delivery_ == Delivery::latest) {
         if (mailbox_.has_new()) {
           const Entry& m = mailbox_.read();
@@ -265,7 +267,7 @@ private:
           write(e, msg);
         }
       }
-      if (stop_.load(std::memory_order_acquire)) {
+      if (stopping) {
         return;
       }
       kick_.wait(seen, std::memory_order_acquire);
