@@ -96,6 +96,7 @@ struct StallFigures {
   std::uint64_t written = 0, dropped = 0, write_errors = 0, slow = 0;
   double max_write_us = 0.0, max_queue_us = 0.0, max_write_cpu_us = 0.0;
   std::uint64_t images_written = 0, images_dropped = 0;
+  std::uint64_t published = 0; ///< ticks not missed by this thread
 };
 
 // 3 s of commands at 1 kHz (and an image every 25 ms when `images`); the
@@ -103,8 +104,14 @@ struct StallFigures {
 StallFigures run(int id, bool images, bool freeze) {
   const pid_t child = spawn_reader(id);
   const ChildGuard guard{child};
-  const r2::Participant p(domain(id));
-  r2::Publisher<r2::Float64ArrayValue> cmd(p, kCommands, r2::QosProfile::reliable);
+  // As the devices files: the DDS threads SCHED_FIFO (a normal-priority
+  // writer thread waited 176 ms here at load 11: the RecordRf failure).
+  r2::DomainParams dp = domain(id);
+  dp.realtime_priority = 10;
+  const r2::Participant p(dp);
+  EXPECT_TRUE(p.realtime_granted()) << "SCHED_FIFO refused (needs CAP_SYS_NICE, e.g. root)";
+  auto cmd_pub = r2::make_command_publisher<r2::Float64ArrayValue>(p, kCommands, 0.1);
+  auto& cmd = *cmd_pub;
   r2::ImagePublisher img(p, kImages, r2::QosProfile::sensor_data, r2::image_bytes(kLines, kSamples, 2), 4);
   EXPECT_TRUE(wait_until([&] { return cmd.matched() == 1 && img.matched() == 1; }, 20.0))
       << "the reader process never matched";
@@ -116,8 +123,14 @@ StallFigures run(int id, bool images, bool freeze) {
   v.n = 6;
   const auto t0 = std::chrono::steady_clock::now();
   bool frozen = false;
+  int published = 0;
   for (int k = 0; k < 3000; ++k) {
     std::this_thread::sleep_until(t0 + std::chrono::milliseconds(k));
+    if (std::chrono::steady_clock::now() - (t0 + std::chrono::milliseconds(k)) >
+        std::chrono::milliseconds(1)) {
+      continue; // a missed period (see starve())
+    }
+    ++published;
     if (freeze && k == 1000) {
       kill(child, SIGSTOP);
       frozen = true;
@@ -149,6 +162,7 @@ StallFigures run(int id, bool images, bool freeze) {
   f.max_write_cpu_us = c.max_write_cpu_us();
   f.images_written = img.written();
   f.images_dropped = img.dropped();
+  f.published = static_cast<std::uint64_t>(published);
   std::printf(
       "stall: images %d freeze %d: commands %llu written, %llu dropped, %llu errors, %llu over 1 ms; "
       "longest write %.0f us (%.0f us CPU), longest wait %.0f us; images %llu written, %llu dropped\n",
@@ -162,7 +176,7 @@ StallFigures run(int id, bool images, bool freeze) {
 void expect_unstalled(const StallFigures& f) {
   EXPECT_EQ(f.dropped, 0U);
   EXPECT_EQ(f.write_errors, 0U);
-  EXPECT_EQ(f.written, 3000U);
+  EXPECT_EQ(f.written, f.published);
   // 64 values of ring at 1 kHz: a write call of 20 ms is far from a drop, and
   // far below the 100 ms a blocked reliable write may wait (max_blocking_time).
   EXPECT_LT(f.max_write_us, 20000.0);
@@ -191,6 +205,7 @@ struct Starved {
   double last_received = -1.0;     ///< data[0] of the last value the reader got (the tick)
   double after_stall_first = -1.0; ///< data[0] of the first value received after the stall
   int stall_end_tick = -1;         ///< the last tick published when the stall ended
+  std::uint64_t published = 0;     ///< ticks this thread did not miss
 };
 
 // 1 s at 1 kHz; the writer thread starved from 300 ms for `stall_ms`.
@@ -244,15 +259,31 @@ Starved starve(int id, r2::Delivery delivery, int stall_ms) {
     stall_end_tick.store(tick.load());
     stall_over.store(true);
   });
+  // This thread SCHED_FIFO as the control thread is (on CPU 1: not the writer's).
+  sched_param own{};
+  own.sched_priority = 5;
+  const bool own_fifo = pthread_setschedparam(pthread_self(), SCHED_FIFO, &own) == 0;
+  EXPECT_TRUE(own_fifo);
+  // As the control loop: a tick that came late is published once, the
+  // periods missed meanwhile are skipped (a burst would fill a queue by itself).
   for (int k = 0; k < 1000; ++k) {
     std::this_thread::sleep_until(t0 + std::chrono::milliseconds(k));
+    const auto late = std::chrono::steady_clock::now() - (t0 + std::chrono::milliseconds(k));
+    if (late > std::chrono::milliseconds(1) && k != 999) {
+      continue;
+    }
     v.data[0] = static_cast<double>(k);
     tick.store(k);
+    ++out.published;
     if (!pub->publish(v)) {
       if (out.refused++ == 0) {
         out.first_refusal_s = 1e-3 * (k - 300);
       }
     }
+  }
+  if (own_fifo) {
+    own.sched_priority = 0;
+    (void)pthread_setschedparam(pthread_self(), SCHED_OTHER, &own);
   }
   spinner.join();
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -289,7 +320,7 @@ TEST(Ros2StallStarved, TheCommandPublisherRefusesNothingWithinItsWindowAndSendsT
   // backlog from tick ~300.
   EXPECT_GE(s.after_stall_first, s.stall_end_tick);
   EXPECT_GT(s.superseded, 100U);
-  EXPECT_EQ(s.written + s.superseded, 1000U);
+  EXPECT_EQ(s.written + s.superseded, s.published);
 }
 
 TEST(Ros2StallStarved, TheCommandPublisherRefusesOnceItsWriterStalledLongerThanItsWindow) {
