@@ -207,9 +207,9 @@ public:
 
 private:
   struct Entry {
-    Value value;
-    std::int64_t queued_ns; ///< publish()'s steady clock
-    std::uint64_t seq;      ///< latest: 1, 2, ... in publish() order
+    Value value{};
+    std::int64_t queued_ns = 0; ///< publish()'s steady clock
+    std::uint64_t seq = 0;      ///< latest: 1, 2, ... in publish() order
   };
 
   void kick() noexcept {
