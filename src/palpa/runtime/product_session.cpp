@@ -377,6 +377,29 @@ void check_inputs(const ProductSetup& product, const std::string& source, const 
 
 } // namespace
 
+namespace {
+
+/// The devices' outgoing streams into summary.json (`publishers`) and a report.md line each.
+void writer_report(const RunDevices& devices, ReportData& d) {
+  devices.robot.device->writer_stats(d.writers);
+  devices.force.device->writer_stats(d.writers);
+  if (devices.haptic.device != nullptr) {
+    devices.haptic.device->writer_stats(d.writers);
+  }
+  if (devices.scanner.device != nullptr) {
+    devices.scanner.device->writer_stats(d.writers);
+  }
+  for (const hw::WriterStats& w : d.writers) {
+    d.notes.push_back(fmt::format(
+        "publisher {}: {} written, {} dropped (queue full or writer stalled), {} write errors; longest "
+        "write {:.0f} us ({:.0f} us on the CPU), longest wait in the queue {:.0f} us, {} writes over 1 ms{}",
+        w.name, w.written, w.dropped, w.write_errors, w.max_write_us, w.max_write_cpu_us, w.max_queue_us,
+        w.slow_writes, w.realtime ? "" : " (writer thread not SCHED_FIFO)"));
+  }
+}
+
+} // namespace
+
 ProductRunResult run_product_session(const ProductSetup& product, const std::string& source,
                                      const RunDevices& devices, const RunSetup& run,
                                      const SessionOptions& opt) {
@@ -519,21 +542,7 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
   for (SessionObserver* obs : topt.observers) {
     obs->on_end(d.notes);
   }
-  devices.robot.device->writer_stats(d.writers);
-  devices.force.device->writer_stats(d.writers);
-  if (devices.haptic.device != nullptr) {
-    devices.haptic.device->writer_stats(d.writers);
-  }
-  if (devices.scanner.device != nullptr) {
-    devices.scanner.device->writer_stats(d.writers);
-  }
-  for (const hw::WriterStats& w : d.writers) {
-    d.notes.push_back(fmt::format(
-        "publisher {}: {} written, {} dropped (queue full), {} write errors; longest "
-        "write {:.0f} us ({:.0f} us on the CPU), longest wait in the queue {:.0f} us, {} writes over 1 ms{}",
-        w.name, w.written, w.dropped, w.write_errors, w.max_write_us, w.max_write_cpu_us, w.max_queue_us,
-        w.slow_writes, w.realtime ? "" : " (writer thread not SCHED_FIFO)"));
-  }
+  writer_report(devices, d);
   ProductRunResult r;
   r.run_s = run_s;
   r.wall_s = timeline.wall_s();
