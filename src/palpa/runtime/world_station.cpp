@@ -63,6 +63,20 @@ struct WorldStation::Topics {
     n += buttons ? buttons->dropped() : 0U;
     return n;
   }
+  void stats(std::vector<hw::WriterStats>& out) const {
+    if (joint_states) {
+      out.push_back(joint_states->stats());
+    }
+    if (wrench) {
+      out.push_back(wrench->stats());
+    }
+    if (pose) {
+      out.push_back(pose->stats());
+    }
+    if (buttons) {
+      out.push_back(buttons->stats());
+    }
+  }
 };
 
 WorldStation::WorldStation(const SessionConfig& cfg, WorldStationParams p)
@@ -122,6 +136,10 @@ WorldStation::WorldStation(const SessionConfig& cfg, WorldStationParams p)
     t.ps.frame_id = r2::make_name(p_.haptic_frame_id, "world.haptic_frame_id");
     t.joy.n_buttons = 2;
   }
+}
+
+void WorldStation::writer_stats(std::vector<hw::WriterStats>& out) const {
+  topics_->stats(out);
 }
 
 WorldStation::~WorldStation() {

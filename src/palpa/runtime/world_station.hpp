@@ -47,7 +47,9 @@
 #include <iosfwd>
 #include <memory>
 #include <string>
+#include <vector>
 
+#include "palpa/hw/device.hpp"
 #include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/session_config.hpp"
 #include "palpa/runtime/sim_world.hpp"
@@ -107,6 +109,8 @@ public:
   /// Runs the world for `duration_s` of its clock (or until `stop`), paced in
   /// real time; `progress` (may be null) gets a line every 5 s.
   WorldStationResult run(double duration_s, const std::atomic<bool>* stop, std::ostream* progress);
+  /// Not real-time: appends each publisher's counters and timings (after run()).
+  void writer_stats(std::vector<hw::WriterStats>& out) const;
 
   [[nodiscard]] SimWorld& world() noexcept { return *world_; }
   /// The RF server's port (0 when none).

@@ -48,12 +48,11 @@ void Ros2Haptic::configure() {
   force_frame_ = make_name(p_.force_frame_id, "haptic.force_frame_id");
   pose_sub_ = std::make_unique<Subscriber<PoseStampedValue>>(participant_, p_.pose_topic, p_.qos);
   joy_sub_ = std::make_unique<Subscriber<JoyValue>>(participant_, p_.buttons_topic, QosProfile::reliable);
+  // The force command: the newest is what the device must render (Delivery::latest).
   if (p_.force_message == HapticForceMessage::wrench_stamped) {
-    force_pub_ =
-        std::make_unique<Publisher<WrenchStampedValue>>(participant_, p_.force_topic, QosProfile::reliable);
+    force_pub_ = make_command_publisher<WrenchStampedValue>(participant_, p_.force_topic, p_.stale_after_s);
   } else {
-    array_pub_ =
-        std::make_unique<Publisher<Float64ArrayValue>>(participant_, p_.force_topic, QosProfile::reliable);
+    array_pub_ = make_command_publisher<Float64ArrayValue>(participant_, p_.force_topic, p_.stale_after_s);
   }
 }
 
@@ -119,6 +118,15 @@ hw::Status Ros2Haptic::write_force(double /*now_s*/, double fz_N) noexcept {
   }
   send(std::clamp(fz_N, -p_.max_force_N, p_.max_force_N));
   return hw::Status::ok;
+}
+
+void Ros2Haptic::writer_stats(std::vector<hw::WriterStats>& out) const {
+  if (force_pub_) {
+    out.push_back(force_pub_->stats());
+  }
+  if (array_pub_) {
+    out.push_back(array_pub_->stats());
+  }
 }
 
 } // namespace palpa::transport::ros2
