@@ -74,21 +74,19 @@ inline int floor_int(float x) noexcept {
 #define PALPA_SIM_SIMD_CLONES
 #endif
 
-/// Splat of one block's echoes into the baseband bins (stage 1, see the
-/// file comment): for each echo j and each line k it reaches,
-/// beta[k][j0 + t] += w_k c_j g1_q[t], t < Taps, complex interleaved
-/// (re, im): the echo's c_j g1_q = Re c ka + Im c kb once, ka = (Re g, Im g),
+/// Splat of one block's echoes into the stage-1 grid (see the file
+/// comment): echo j adds w c_j g1_q[t], t < Taps, complex interleaved
+/// (re, im), to the bins from j0 of grid rows m0 (w = 1 - f) and m0 + 1
+/// (w = f): the echo's c_j g1_q = Re c ka + Im c kb once, ka = (Re g, Im g),
 /// kb = (-Im g, Re g) (ka with its pairs swapped and the real lanes negated,
-/// in registers), then one multiply-add per line. The bins are written in aligned windows: the echo's first
+/// in registers), then one multiply-add per row. The bins are written in aligned windows: the echo's first
 /// bin j0 = base + o, base a multiple of kSplatAlign bins (32 bytes), and the
 /// window of Taps + kSplatAlign bins from base holds the kernel at offset o
 /// (table row o (Q + 1) + q, zeros elsewhere: they add exact zeros). Every
 /// 32-byte store of the splat then either covers an earlier one exactly or
 /// not at all (so a later overlapping load can be forwarded from the store
 /// buffer; with one 64-byte window at any bin offset perf put half the
-/// splat's time on that load). Measured on a busy machine (issue 16, branch
-/// rffast): BM_RfFramePaper the same as with the unaligned windows, within
-/// the noise; the load is still where the splat's time goes.
+/// splat's time on that load, issue 16 branch rffast).
 using Vec8 = float __attribute__((vector_size(32)));
 using Vec8i = std::int32_t __attribute__((vector_size(32)));
 
@@ -102,22 +100,38 @@ using Vec8i = std::int32_t __attribute__((vector_size(32)));
 #endif
 }
 
+/// The echoes of one block (echo_geometry's outputs) for splat_block.
+struct SplatBlock {
+  const float* are;
+  const float* aim;
+  const float* w0;
+  const float* w1;
+  const int* col;
+  const int* row;
+  const int* grow;
+};
+
 template <int Taps>
-[[gnu::always_inline]] inline void
-splat_block(int m, std::size_t line_stride, const float* __restrict ka, const float* __restrict b_are,
-            const float* __restrict b_aim, const float* __restrict b_w0, const float* __restrict b_r0,
-            const float* __restrict b_rs, const int* __restrict b_col, const int* __restrict b_row,
-            const int* __restrict b_klo, const int* __restrict b_khi, float* __restrict beta) noexcept {
+[[gnu::always_inline]] inline void splat_block(int m, std::size_t row_stride, const float* __restrict ka,
+                                               const SplatBlock& blk, float* __restrict grid) noexcept {
   constexpr int units = (Taps + kSplatAlign) / 4; // 32-byte units (4 complex bins) of a window
   constexpr int width = 8 * units;                // floats of a window
   const auto neg_re = static_cast<std::int32_t>(0x80000000U);
   const Vec8i sign{neg_re, 0, neg_re, 0, neg_re, 0, neg_re, 0};
+  const float* __restrict b_are = blk.are;
+  const float* __restrict b_aim = blk.aim;
+  const float* __restrict b_w0 = blk.w0;
+  const float* __restrict b_w1 = blk.w1;
+  const int* __restrict b_col = blk.col;
+  const int* __restrict b_row = blk.row;
+  const int* __restrict b_grow = blk.grow;
   for (int j = 0; j < m; ++j) {
-    float w = b_w0[j];
-    float ratio = b_r0[j];
-    const float rs = b_rs[j];
+    const int g = b_grow[j];
+    if (g < 0) {
+      continue; // outside the image
+    }
     const float* a = ka + static_cast<std::size_t>(b_row[j]) * width;
-    // The echo's window c_j g1_q once: are ka + aim kb; a line adds w_k times it.
+    // The echo's window c_j g1_q once: are ka + aim kb; a row adds w times it.
     const float are = b_are[j];
     const float aim = b_aim[j];
     Vec8 vc[units];
@@ -129,33 +143,57 @@ splat_block(int m, std::size_t line_stride, const float* __restrict ka, const fl
       const Vec8 vb = reinterpret_cast<Vec8>(reinterpret_cast<Vec8i>(swapped) ^ sign);
       vc[u] = are * va + aim * vb;
     }
-    const auto col = 2 * static_cast<std::size_t>(b_col[j]);
-    for (int k = b_klo[j]; k <= b_khi[j]; ++k) {
-      float* dst = beta + static_cast<std::size_t>(k) * line_stride + col;
-      for (int u = 0; u < units; ++u) {
-        Vec8 vd;
-        std::memcpy(&vd, dst + 8 * static_cast<std::size_t>(u), sizeof vd);
-        vd += w * vc[u];
-        std::memcpy(dst + 8 * static_cast<std::size_t>(u), &vd, sizeof vd);
-      }
-      w *= ratio;
-      ratio *= rs;
+    float* dst = grid + static_cast<std::size_t>(g) * row_stride + 2 * static_cast<std::size_t>(b_col[j]);
+    const float w0 = b_w0[j];
+    const float w1 = b_w1[j];
+    for (int u = 0; u < units; ++u) {
+      Vec8 v0;
+      Vec8 v1;
+      std::memcpy(&v0, dst + 8 * static_cast<std::size_t>(u), sizeof v0);
+      std::memcpy(&v1, dst + row_stride + 8 * static_cast<std::size_t>(u), sizeof v1);
+      v0 += w0 * vc[u];
+      v1 += w1 * vc[u];
+      std::memcpy(dst + 8 * static_cast<std::size_t>(u), &v0, sizeof v0);
+      std::memcpy(dst + row_stride + 8 * static_cast<std::size_t>(u), &v1, sizeof v1);
     }
   }
 }
 
 PALPA_SIM_SIMD_CLONES
-void splat_block8(int m, std::size_t line_stride, const float* ka, const float* b_are, const float* b_aim,
-                  const float* b_w0, const float* b_r0, const float* b_rs, const int* b_col, const int* b_row,
-                  const int* b_klo, const int* b_khi, float* beta) noexcept {
-  splat_block<8>(m, line_stride, ka, b_are, b_aim, b_w0, b_r0, b_rs, b_col, b_row, b_klo, b_khi, beta);
+void splat_block8(int m, std::size_t row_stride, const float* ka, const SplatBlock& blk,
+                  float* grid) noexcept {
+  splat_block<8>(m, row_stride, ka, blk, grid);
 }
 
 PALPA_SIM_SIMD_CLONES
-void splat_block16(int m, std::size_t line_stride, const float* ka, const float* b_are, const float* b_aim,
-                   const float* b_w0, const float* b_r0, const float* b_rs, const int* b_col,
-                   const int* b_row, const int* b_klo, const int* b_khi, float* beta) noexcept {
-  splat_block<16>(m, line_stride, ka, b_are, b_aim, b_w0, b_r0, b_rs, b_col, b_row, b_klo, b_khi, beta);
+void splat_block16(int m, std::size_t row_stride, const float* ka, const SplatBlock& blk,
+                   float* grid) noexcept {
+  splat_block<16>(m, row_stride, ka, blk, grid);
+}
+
+/// The lateral sum of one line (see the file comment), complex interleaved
+/// floats: out[i] = Σ_{t=-T}^{T} w[|t|][i] (g0 + g1)[row + t][i] over the
+/// 2 lat_bins[|t|] leading floats of each tap (w = 0 beyond), g0 and g1
+/// the two parts' grids at the line's centre row.
+PALPA_SIM_SIMD_CLONES
+void lateral_sum(int floats, int half, std::size_t row_stride, const float* __restrict w,
+                 const int* __restrict lat_bins, const float* __restrict g0, const float* __restrict g1,
+                 float* __restrict out) noexcept {
+  for (int i = 0; i < floats; ++i) {
+    out[i] = w[i] * (g0[i] + g1[i]);
+  }
+  for (int t = 1; t <= half; ++t) {
+    const int n = std::min(floats, 2 * lat_bins[t]);
+    const float* wt = w + static_cast<std::size_t>(t) * static_cast<std::size_t>(floats);
+    const std::size_t off = static_cast<std::size_t>(t) * row_stride;
+    const float* a0 = g0 + off;
+    const float* a1 = g1 + off;
+    const float* b0 = g0 - off;
+    const float* b1 = g1 - off;
+    for (int i = 0; i < n; ++i) {
+      out[i] += wt[i] * ((a0[i] + a1[i]) + (b0[i] + b1[i]));
+    }
+  }
 }
 
 /// Stage 2 of one line, one output phase p (see the file comment):
@@ -237,18 +275,17 @@ void to_probe_frame(int m, const ToProbeParams& params, const float* __restrict 
 /// Per scatterer j of a block (probe-frame position tx, ty, tz): the echo's
 /// first baseband bin j0 and kernel row q (its sub-bin position), its
 /// complex amplitude a w_el e^{i ω0 δ} (δ the residual of the row's
-/// quantised position), the span of lines [k_lo, k_hi] within the lateral
-/// cutoff (k_hi = -1 if the echo is outside the image) and the start of the
-/// lateral Gaussian recurrence. Element-wise and branch-free so that it
+/// quantised position), its stage-1 grid row m0 and the linear weights of
+/// rows m0 and m0 + 1 (m0 = -1 if the echo is outside the image).
+/// Element-wise and branch-free so that it
 /// auto-vectorises (restrict pointers, a local copy of the constants).
 /// Built for AVX-512, AVX2 and the baseline ISA; the loader picks the one
 /// the CPU runs (GCC function multi-versioning).
 PALPA_SIM_SIMD_CLONES
 void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, const float* __restrict ty,
                    const float* __restrict tz, const float* __restrict amp, float* __restrict b_are,
-                   float* __restrict b_aim, float* __restrict b_w0, float* __restrict b_r0,
-                   float* __restrict b_rs, int* __restrict b_col, int* __restrict b_row,
-                   int* __restrict b_klo, int* __restrict b_khi) noexcept {
+                   float* __restrict b_aim, float* __restrict b_w0, float* __restrict b_w1,
+                   int* __restrict b_col, int* __restrict b_row, int* __restrict b_grow) noexcept {
   const EchoParams p = params;
   for (int j = 0; j < m; ++j) {
     const float z = tz[j];
@@ -258,11 +295,17 @@ void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, 
     const float x = tx[j];
     const float r = std::sqrt(x * x + yc * yc);
     const float smp = (r - p.r0) * p.samples_per_m; // s = τ fs = 2 (r - R) fs / c
+    const float yc_safe = yc > 0.0f ? yc : 1.0f;
+    const float t = std::min(std::max(x / yc_safe, -1.0f), 1.0f);
+    const float uf = fast_atan_unit(t) * p.rows_per_rad + p.row_mid; // fractional grid row
+    const int m0 = floor_int(uf);
+    const float f = uf - static_cast<float>(m0);
     // Non-short-circuit '&' of 0/1 ints keeps the loop branch-free.
     const bool valid = (static_cast<int>(std::abs(z) <= p.cut_e) & static_cast<int>(smp >= p.s_lo) &
-                        static_cast<int>(smp <= p.s_hi) & static_cast<int>(std::abs(x) < yc)) != 0;
+                        static_cast<int>(smp <= p.s_hi) & static_cast<int>(std::abs(x) < yc) &
+                        static_cast<int>(m0 >= 0) & static_cast<int>(m0 <= p.row_last)) != 0;
     const float s_safe = valid ? smp : 0.0f;
-    // Stage-1 grid: x_g = (s - R1 + P) / D >= 0, j0 = floor(x_g) + 1,
+    // Stage-1 bins: x_g = (s - R1 + P) / D >= 0, j0 = floor(x_g) + 1,
     // φ = j0 - x_g in (0, 1], row q = round(φ Q), δ = D (φ - q / Q).
     const float xg = (s_safe + p.splat_origin) * p.inv_decimation;
     const int j0 = floor_int(xg) + 1;
@@ -274,28 +317,16 @@ void echo_geometry(int m, const EchoParams& params, const float* __restrict tx, 
     const float p2 = ph * ph;
     const float cs = 1.0f - p2 * (0.5f - p2 * (1.0f / 24 - p2 * (1.0f / 720)));
     const float sn = ph * (1.0f - p2 * (1.0f / 6 - p2 * (1.0f / 120 - p2 * (1.0f / 5040))));
-    const float yc_safe = valid ? yc : 1.0f;
-    const float t = std::min(std::max(x / yc_safe, -1.0f), 1.0f);
-    const float uf = fast_atan_unit(t) / p.pitch + p.mid; // fractional scan line
-    const float dl = std::max(r, p.r0) * p.pitch;         // line spacing at this range
-    const float half = p.cut_l / dl;
-    const int k_lo = std::max(0, floor_int(uf - half) + 1);
-    const int k_hi = std::min(p.lines - 1, floor_int(uf + half));
-    // Lateral weights w_k = exp(-s_k² / (2σ²)), s_k = dl (uf - k), by the
-    // Gaussian recurrence w_{k+1} = w_k ρ_k, ρ_{k+1} = ρ_k exp(-dl²/σ²).
-    const float sk = dl * (uf - static_cast<float>(k_lo));
-    b_w0[j] = fast_exp(-sk * sk * p.inv_2sl2);
-    b_r0[j] = fast_exp((2.0f * sk * dl - dl * dl) * p.inv_2sl2);
-    b_rs[j] = fast_exp(-2.0f * dl * dl * p.inv_2sl2);
     const float a = amp[j] * p.scale * we * (valid ? 1.0f : 0.0f); // unconditional load
     b_are[j] = a * cs;
     b_aim[j] = a * sn;
+    b_w0[j] = 1.0f - f;
+    b_w1[j] = f;
     // Aligned window (splat_block): base = j0 rounded down to kSplatAlign bins, offset o.
     const int o = j0 & (kSplatAlign - 1);
     b_col[j] = valid ? j0 - o : 0;
     b_row[j] = valid ? o * (kBasebandRows + 1) + q : 0;
-    b_klo[j] = k_lo;
-    b_khi[j] = valid ? k_hi : -1;
+    b_grow[j] = valid ? m0 : -1;
   }
 }
 
@@ -372,7 +403,14 @@ BasebandPlan baseband_plan(const RfParams& rf, const PulseShape& pulse, const Pr
                          1 + b.taps1 + kSplatAlign; // the aligned window (splat_block)
   const int last_interp = (probe.samples - 1 + b.origin_samples) / d + q_max;
   b.bins = std::max(last_splat, last_interp) + 1;
-  b.bins = (b.bins + kSplatAlign - 1) / kSplatAlign * kSplatAlign; // lines start 32-byte aligned
+  b.bins = (b.bins + kSplatAlign - 1) / kSplatAlign * kSplatAlign; // rows start 32-byte aligned
+  // Stage-1 grid: Q_l rows per line pitch; the lateral sum at the arc
+  // (the widest beam in angle) takes the rows within 2.5 σ_l.
+  b.sub_lines = kLateralSubLines;
+  const double row_arc_m = probe.radius_m * probe.line_pitch_rad / b.sub_lines;
+  b.lateral_half =
+      static_cast<int>(std::ceil(beam_cutoff_sigmas * sigma_of_fwhm(rf.lateral_fwhm_m) / row_arc_m));
+  b.grid_rows = (probe.lines - 1) * b.sub_lines + 1 + 2 * b.lateral_half;
   return b;
 }
 
@@ -623,17 +661,44 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   amp_scale_ = rf.signal_rms_counts / std::sqrt(var);
 
   const auto bins = static_cast<std::size_t>(bb_.bins);
-  // 32-byte aligned lines (splat_block): 8 floats of slack for the offset.
-  beta_.assign(kRfParts * static_cast<std::size_t>(pr.lines) * 2 * bins + 8, 0.0f);
-  beta_off_ = (32 - reinterpret_cast<std::uintptr_t>(beta_.data()) % 32) % 32 / sizeof(float);
+  // 32-byte aligned rows (splat_block): 8 floats of slack for the offset.
+  grid_.assign(kRfParts * static_cast<std::size_t>(bb_.grid_rows) * 2 * bins + 8, 0.0f);
+  grid_off_ = (32 - reinterpret_cast<std::uintptr_t>(grid_.data()) % 32) % 32 / sizeof(float);
+  // Lateral weights of the grid's rows t = 0..T from a line, per bin j:
+  // w_lat(r_j t h), r_j the range of the bin's sample D j - P (at least the
+  // arc's), zero beyond 2.5 σ_l (the same cut as the elevation's).
+  {
+    const double sig_l = sigma_of_fwhm(rf.lateral_fwhm_m);
+    const double cut_l = beam_cutoff_sigmas * sig_l;
+    const double h = pr.line_pitch_rad / bb_.sub_lines;
+    const int half = bb_.lateral_half;
+    lat_w_.assign(static_cast<std::size_t>(half + 1) * 2 * bins, 0.0f);
+    lat_bins_.assign(static_cast<std::size_t>(half + 1), 0);
+    for (int t = 0; t <= half; ++t) {
+      for (std::size_t j = 0; j < bins; ++j) {
+        const double n = std::max(0.0, static_cast<double>(bb_.decimation) * static_cast<double>(j) -
+                                           static_cast<double>(bb_.origin_samples));
+        const double s_m = (pr.radius_m + n * pr.sound_speed_m_per_s / (2.0 * fs)) * t * h; // arc length
+        if (s_m > cut_l) {
+          break; // r_j grows with j: the tap is cut for every later bin too
+        }
+        const auto w = static_cast<float>(std::exp(-s_m * s_m / (2.0 * sig_l * sig_l)));
+        const std::size_t at = static_cast<std::size_t>(t) * 2 * bins + 2 * j;
+        lat_w_[at] = w;
+        lat_w_[at + 1] = w;
+        lat_bins_[static_cast<std::size_t>(t)] = static_cast<int>(j) + 1;
+      }
+    }
+  }
   parts_.resize(kRfParts);
   for (Part& w : parts_) {
-    for (auto* v : {&w.b_x, &w.b_y, &w.b_z, &w.b_are, &w.b_aim, &w.b_w0, &w.b_r0, &w.b_rs}) {
+    for (auto* v : {&w.b_x, &w.b_y, &w.b_z, &w.b_are, &w.b_aim, &w.b_w0, &w.b_w1}) {
       v->assign(block_, 0.0f);
     }
-    for (auto* v : {&w.b_col, &w.b_row, &w.b_klo, &w.b_khi}) {
+    for (auto* v : {&w.b_col, &w.b_row, &w.b_grow}) {
       v->assign(block_, 0);
     }
+    w.lateral.assign(2 * bins, 0.0f);
     w.beta_re.assign(bins, 0.0f);
     w.beta_im.assign(bins, 0.0f);
     w.phase_out.assign(bins, 0.0f);
@@ -729,10 +794,18 @@ std::size_t RfSimulator::last_frame_scatterers() const noexcept {
   return n;
 }
 
-float* RfSimulator::part_beta(int part) noexcept {
-  return beta_.data() + beta_off_ +
-         static_cast<std::size_t>(part) * static_cast<std::size_t>(sc_.probe.lines) * 2 *
+float* RfSimulator::part_grid(int part) noexcept {
+  return grid_.data() + grid_off_ +
+         static_cast<std::size_t>(part) * static_cast<std::size_t>(bb_.grid_rows) * 2 *
              static_cast<std::size_t>(bb_.bins);
+}
+
+RfSimulator::LineRange RfSimulator::grid_rows_of(LineRange lines) const noexcept {
+  if (lines.last <= lines.first) {
+    return {0, 0};
+  }
+  // Line k sits on row k Q_l + T and reads rows k Q_l .. k Q_l + 2 T.
+  return {lines.first * bb_.sub_lines, (lines.last - 1) * bb_.sub_lines + 2 * bb_.lateral_half + 1};
 }
 
 RfSimulator::LineRange RfSimulator::part_lines(int part) const noexcept {
@@ -741,28 +814,26 @@ RfSimulator::LineRange RfSimulator::part_lines(int part) const noexcept {
   return {std::min(lines, part * each), std::min(lines, (part + 1) * each)};
 }
 
-void RfSimulator::process(Part& w, float* beta, const float* sx, const float* sy, const float* sz,
+void RfSimulator::process(Part& w, float* grid, const float* sx, const float* sy, const float* sz,
                           const float* sa, std::size_t count) noexcept {
   w.processed += count;
-  const auto line_stride = 2 * static_cast<std::size_t>(bb_.bins);
+  const auto row_stride = 2 * static_cast<std::size_t>(bb_.bins);
+  const SplatBlock blk{w.b_are.data(), w.b_aim.data(), w.b_w0.data(),  w.b_w1.data(),
+                       w.b_col.data(), w.b_row.data(), w.b_grow.data()};
   const float* un = u_nodes_f_.data();
   for (std::size_t off = 0; off < count; off += block_) {
     const int m = static_cast<int>(std::min<std::size_t>(block_, count - off));
     // Phase A (gathers): deformed scatterer in the probe frame.
     to_probe_frame(m, to_probe_, sx + off, sy + off, sz + off, un, w.b_x.data(), w.b_y.data(), w.b_z.data());
-    // Phase B (element-wise, auto-vectorised): echo bin, phase, lateral span, weights.
+    // Phase B (element-wise, auto-vectorised): echo bin, phase, grid row, weights.
     echo_geometry(m, echo_, w.b_x.data(), w.b_y.data(), w.b_z.data(), sa + off, w.b_are.data(),
-                  w.b_aim.data(), w.b_w0.data(), w.b_r0.data(), w.b_rs.data(), w.b_col.data(), w.b_row.data(),
-                  w.b_klo.data(), w.b_khi.data());
-    // Phase C (stage 1): splat into the baseband bins of every line reached.
+                  w.b_aim.data(), w.b_w0.data(), w.b_w1.data(), w.b_col.data(), w.b_row.data(),
+                  w.b_grow.data());
+    // Phase C (stage 1): splat into the two grid rows of each echo.
     if (bb_.taps1 == 8) {
-      splat_block8(m, line_stride, splat_a_.data(), w.b_are.data(), w.b_aim.data(), w.b_w0.data(),
-                   w.b_r0.data(), w.b_rs.data(), w.b_col.data(), w.b_row.data(), w.b_klo.data(),
-                   w.b_khi.data(), beta);
+      splat_block8(m, row_stride, splat_a_.data(), blk, grid);
     } else {
-      splat_block16(m, line_stride, splat_a_.data(), w.b_are.data(), w.b_aim.data(), w.b_w0.data(),
-                    w.b_r0.data(), w.b_rs.data(), w.b_col.data(), w.b_row.data(), w.b_klo.data(),
-                    w.b_khi.data(), beta);
+      splat_block16(m, row_stride, splat_a_.data(), blk, grid);
     }
   }
 }
@@ -773,17 +844,17 @@ void RfSimulator::splat_part(int part) noexcept {
   }
   Part& w = parts_[static_cast<std::size_t>(part)];
   w.processed = 0;
-  float* beta = part_beta(part);
+  float* grid = part_grid(part);
   // Part p takes the p-th share of each run (a fixed split, whatever the threads).
   for (int i = 0; i < frame_run_count_; ++i) {
     const Run& r = frame_runs_[static_cast<std::size_t>(i)];
     const std::size_t lo = r.first + r.count * static_cast<std::size_t>(part) / kRfParts;
     const std::size_t hi = r.first + r.count * static_cast<std::size_t>(part + 1) / kRfParts;
     if (explicit_) {
-      process(w, beta, scat_.x_m.data() + lo, scat_.y_m.data() + lo, scat_.z_m.data() + lo,
+      process(w, grid, scat_.x_m.data() + lo, scat_.y_m.data() + lo, scat_.z_m.data() + lo,
               scat_.amplitude.data() + lo, hi - lo);
     } else {
-      process(w, beta, pool_x_.data() + lo, pool_y_.data() + lo, pool_z_.data() + lo, pool_a_.data() + lo,
+      process(w, grid, pool_x_.data() + lo, pool_y_.data() + lo, pool_z_.data() + lo, pool_a_.data() + lo,
               hi - lo);
     }
   }
@@ -816,19 +887,29 @@ bool RfSimulator::prepare_frame(const ContactSolution& solution, const Eigen::Is
   const Eigen::Matrix<float, 3, 4> pl_M_ph = ph_M_pl.inverse().matrix().topRows<3>().cast<float>();
   const Eigen::Matrix<float, 3, 4> cp_M_pl =
       (ph_M_cp.inverse() * ph_M_pl).matrix().topRows<3>().cast<float>();
-  // beta_ is zero here: the constructor zeroes it and stage 2 (finish_part)
-  // clears each line after reading it (while it is in cache; a memset of the
-  // whole array would stream it out to memory).
+  // grid_ is zero here but for the rows both parts' lines read: the
+  // constructor zeroes it, finish_part(p) clears the rows only its lines
+  // read once it is past them (while they are in cache), and the shared
+  // ones are cleared here (finish_part may run concurrently).
+  {
+    static_assert(kRfParts == 2, "one band of grid rows shared by the two parts' lines");
+    const LineRange r0 = grid_rows_of(part_lines(0));
+    const LineRange r1 = grid_rows_of(part_lines(1));
+    if (r1.first < r0.last) {
+      const auto row_stride = 2 * static_cast<std::size_t>(bb_.bins);
+      const auto n = static_cast<std::size_t>(r0.last - r1.first) * row_stride;
+      for (int p = 0; p < kRfParts; ++p) {
+        std::fill_n(part_grid(p) + static_cast<std::size_t>(r1.first) * row_stride, n, 0.0f);
+      }
+    }
+  }
 
   const auto r0 = static_cast<float>(pr.radius_m);
   const auto samples_per_m = static_cast<float>(2.0 * pr.sampling_frequency_hz / pr.sound_speed_m_per_s);
   const auto pitch = static_cast<float>(pr.line_pitch_rad);
   const auto mid = static_cast<float>(0.5 * (pr.lines - 1));
-  const auto sig_l = static_cast<float>(sigma_of_fwhm(rf.lateral_fwhm_m));
   const auto sig_e = static_cast<float>(sigma_of_fwhm(rf.elevation_fwhm_m));
-  const float inv_2sl2 = 1.0f / (2.0f * sig_l * sig_l);
   const float inv_2se2 = 1.0f / (2.0f * sig_e * sig_e);
-  const float cut_l = static_cast<float>(beam_cutoff_sigmas) * sig_l;
   const float cut_e = static_cast<float>(beam_cutoff_sigmas) * sig_e;
   const auto s_lo = static_cast<float>(-bb_.reach_samples);
   const auto s_hi = static_cast<float>(pr.samples - 1 + bb_.reach_samples);
@@ -864,16 +945,14 @@ bool RfSimulator::prepare_frame(const ContactSolution& solution, const Eigen::Is
                      s_lo,
                      s_hi,
                      phase_per_sample,
-                     pitch,
-                     mid,
-                     cut_l,
-                     inv_2sl2,
                      scale,
                      static_cast<float>(bb_.origin_samples - bb_.r1_samples),
                      1.0f / static_cast<float>(bb_.decimation),
                      static_cast<float>(bb_.decimation),
                      static_cast<float>(bb_.rows),
-                     pr.lines};
+                     static_cast<float>(bb_.sub_lines) / pitch,
+                     mid * static_cast<float>(bb_.sub_lines) + static_cast<float>(bb_.lateral_half),
+                     bb_.grid_rows - 2};
   // The elevation cells the beam can reach: the corners of the box
   // |x| <= X, -R <= y <= depth + reach, |z| <= cut_e in cp, expressed in the
   // initial section frame, plus the largest in-plane displacement where the
@@ -954,23 +1033,39 @@ void RfSimulator::finish_part(int part, io::RfFrame& out) noexcept {
   }
   Part& w = parts_[static_cast<std::size_t>(part)];
   const LineRange lines = part_lines(part);
-  // Per line (stage 2): β the sum of the parts' bins, RF[n] = Σ_j Re{β_j h2(n - t_j)}
-  // by output phase, + noise, int16.
-  const auto line_stride = 2 * static_cast<std::size_t>(bb_.bins);
+  // Per line: the lateral sum over both parts' grids (β), then stage 2,
+  // RF[n] = Σ_j Re{β_j h2(n - t_j)} by output phase, + noise, int16.
+  const auto row_stride = 2 * static_cast<std::size_t>(bb_.bins);
   const int dec = bb_.decimation;
   const int origin = bb_.origin_samples;
+  const int q_l = bb_.sub_lines;
+  // The rows only this part's lines read (cleared once passed); the others
+  // are prepare_frame's to clear.
+  static_assert(kRfParts == 2, "one other part");
+  const LineRange mine = grid_rows_of(lines);
+  const LineRange other = grid_rows_of(part_lines(1 - part));
+  const int own_lo = part == 0 ? mine.first : std::max(mine.first, other.last);
+  const int own_hi = part == 0 ? std::min(mine.last, other.first) : mine.last;
+  float* g0 = part_grid(0);
+  float* g1 = part_grid(1);
   for (int k = lines.first; k < lines.last; ++k) {
-    const std::size_t line_at_beta = static_cast<std::size_t>(k) * line_stride;
-    float* b0 = part_beta(0) + line_at_beta;
-    float* b1 = part_beta(1) + line_at_beta;
-    static_assert(kRfParts == 2, "stage 2 sums two parts");
+    const std::size_t centre = static_cast<std::size_t>(k * q_l + bb_.lateral_half) * row_stride;
+    lateral_sum(2 * bb_.bins, bb_.lateral_half, row_stride, lat_w_.data(), lat_bins_.data(), g0 + centre,
+                g1 + centre, w.lateral.data());
     for (int j = 0; j < bb_.bins; ++j) {
       const auto re = 2 * static_cast<std::size_t>(j);
-      w.beta_re[static_cast<std::size_t>(j)] = b0[re] + b1[re];
-      w.beta_im[static_cast<std::size_t>(j)] = b0[re + 1] + b1[re + 1];
+      w.beta_re[static_cast<std::size_t>(j)] = w.lateral[re];
+      w.beta_im[static_cast<std::size_t>(j)] = w.lateral[re + 1];
     }
-    std::fill_n(b0, line_stride, 0.0f); // cleared while in cache, for the next frame
-    std::fill_n(b1, line_stride, 0.0f);
+    // Rows below the next line's first are done: clear this part's own.
+    const int c_lo = std::max(own_lo, k * q_l);
+    const int c_hi = k + 1 == lines.last ? own_hi : std::min(own_hi, (k + 1) * q_l);
+    if (c_lo < c_hi) {
+      const auto at = static_cast<std::size_t>(c_lo) * row_stride;
+      const auto n = static_cast<std::size_t>(c_hi - c_lo) * row_stride;
+      std::fill_n(g0 + at, n, 0.0f);
+      std::fill_n(g1 + at, n, 0.0f);
+    }
     float* y = w.line_out.data();
     for (int ph = 0; ph < dec; ++ph) {
       // Outputs n = D mi + ph - P in [0, samples): mi in [m_lo, m_hi].

@@ -62,10 +62,27 @@
 /// kBasebandRipple (baseband_plan; D = 4 for the defaults). Test: against
 /// the direct full-rate sum over scatterers (test_rf.cpp).
 ///
+/// The lateral beam is separated from the echo (issue 16 item 3): stage 1
+/// splats each echo once, not once per line, into a grid of Q_l =
+/// kLateralSubLines sub-lines per line pitch (angle step h = pitch / Q_l,
+/// line k on row k Q_l + T), with the linear weights (1 - f, f) of its
+/// fractional row; each line then takes, bin by bin, the lateral Gaussian
+///   β_k[j] = Σ_{|t| <= T} w_lat(r_j t h) γ[k Q_l + T + t][j],
+/// r_j the range of bin j (its sample D j - P below the arc; the echo's own
+/// range within the pulse's support), w_lat cut at 2.5 σ_l as before, so T
+/// = ceil(2.5 σ_l / (R h)) rows at the arc and fewer with depth (a table
+/// of w per tap and bin). The linear split widens the profile by at most
+/// h² / (8 σ_θ²) of the peak, σ_θ = σ_l / r in rad: 4 % for the deepest
+/// bin of the paper's probe (σ_θ = 0.43 pitch at 139 mm), about the 2.5 σ
+/// cut's own 4.4 %, well under it nearer the probe (test:
+/// Rf.LateralProfileAcrossLinesIsTheBeamsGaussian). Work: the splat of
+/// two rows per echo instead of the ~3.5 lines (7 near the probe) an echo
+/// reaches.
+///
 /// Parts (issue 16 item 3). A frame is always computed in kRfParts fixed
 /// parts: part p takes the p-th half of every cell's run of scatterers
-/// (stage 1 into its own baseband bins), then stage 2 of a line sums the
-/// parts' bins; part p finishes the lines part_lines(p). The partition does
+/// (stage 1 into its own fine-angle grid), then a line's lateral sum reads
+/// both parts' grids; part p finishes the lines part_lines(p). The partition does
 /// not depend on the threads, so `palpa sim` may run the parts on the RF
 /// thread and a helper (rf.threads: 2, runtime::RfPartSplit) or one after
 /// the other (rf.threads: 1) and get the same frame bit for bit.
@@ -128,21 +145,26 @@ struct PulseShape {
 inline constexpr double kBasebandRipple = 5e-4;
 /// Sub-bin positions of the stage-1 kernel table (Q).
 inline constexpr int kBasebandRows = 32;
+/// Sub-lines per line pitch of the stage-1 grid (Q_l, see the file comment).
+inline constexpr int kLateralSubLines = 4;
 
 /// Derived grid of the baseband synthesis (see the file comment), in RF
 /// samples unless named otherwise.
 struct BasebandPlan {
-  int decimation = 1;          ///< D: baseband bin spacing, samples
-  int taps1 = 8;               ///< stage-1 (splat) taps per echo and line: 8 or 16
-  int rows = kBasebandRows;    ///< Q: sub-bin rows of the stage-1 table
-  double sigma_samples = 0.0;  ///< σ = σ_t fs, the envelope
-  double sigma1_samples = 0.0; ///< σ1 = σ2 = σ / sqrt 2
-  double r1_samples = 0.0;     ///< stage support R1 = pulse_support_sigmas σ1
-  int reach_samples = 0;       ///< echoes within this of the image contribute
-  int origin_samples = 0;      ///< P: bin j sits at sample D j - P
-  int bins = 0;                ///< J: baseband bins per line
-  int q_min = 0;               ///< first stage-2 tap offset, bins
-  int taps2 = 0;               ///< stage-2 taps per output phase
+  int decimation = 1;               ///< D: baseband bin spacing, samples
+  int taps1 = 8;                    ///< stage-1 (splat) taps per echo and line: 8 or 16
+  int rows = kBasebandRows;         ///< Q: sub-bin rows of the stage-1 table
+  double sigma_samples = 0.0;       ///< σ = σ_t fs, the envelope
+  double sigma1_samples = 0.0;      ///< σ1 = σ2 = σ / sqrt 2
+  double r1_samples = 0.0;          ///< stage support R1 = pulse_support_sigmas σ1
+  int reach_samples = 0;            ///< echoes within this of the image contribute
+  int origin_samples = 0;           ///< P: bin j sits at sample D j - P
+  int bins = 0;                     ///< J: baseband bins per line
+  int q_min = 0;                    ///< first stage-2 tap offset, bins
+  int taps2 = 0;                    ///< stage-2 taps per output phase
+  int sub_lines = kLateralSubLines; ///< Q_l: grid rows per line pitch
+  int lateral_half = 0;             ///< T: rows each side of a line the lateral sum takes (at the arc)
+  int grid_rows = 0;                ///< (lines - 1) Q_l + 1 + 2 T: rows of the stage-1 grid
 };
 /// The plan for `rf` and `probe`. Throws ScenarioError if no decimation
 /// meets kBasebandRipple with at most 16 stage-1 taps (a pulse shorter than
@@ -165,9 +187,10 @@ struct ToProbeParams {
 };
 /// Beam, echo and baseband-grid constants of the echo kernel (rf.cpp).
 struct EchoParams {
-  float inv_2se2, r0, samples_per_m, cut_e, s_lo, s_hi, phase_per_sample, pitch, mid, cut_l, inv_2sl2, scale;
-  float splat_origin, inv_decimation, decimation, rows; ///< stage-1 grid (see the file comment)
-  int lines;
+  float inv_2se2, r0, samples_per_m, cut_e, s_lo, s_hi, phase_per_sample, scale;
+  float splat_origin, inv_decimation, decimation, rows; ///< stage-1 bins (see the file comment)
+  float rows_per_rad, row_mid; ///< stage-1 grid row of an angle: θ Q_l / pitch + mid
+  int row_last;                ///< last first row of an echo (grid_rows - 2)
 };
 } // namespace detail
 
@@ -278,17 +301,20 @@ private:
   BasebandPlan bb_{};
   std::vector<float>
       splat_a_; ///< stage-1 rows 4 (Q+1) x 2 (taps1 + 4): (Re g, Im g) interleaved, aligned windows
+  std::vector<float> lat_w_;     ///< (T + 1) x 2 bins: w_lat(r_j t h) of tap t, twice per bin (re, im)
+  std::vector<int> lat_bins_;    ///< T + 1: bins j < lat_bins_[t] where tap t weighs (r_j t h <= 2.5 σ_l)
   std::vector<float> interp_re_; ///< stage-2 taps, D phases x taps2
   std::vector<float> interp_im_;
   static constexpr std::size_t block_ = 512; ///< scatterers per processing block
   /// The workspace of one part of a frame (splat_part, finish_part).
   struct Part {
-    std::vector<float> b_x, b_y, b_z;    ///< block: scatterer in cp
-    std::vector<float> b_are, b_aim;     ///< block: complex amplitude
-    std::vector<float> b_w0, b_r0, b_rs; ///< block: lateral weight recurrence
-    std::vector<int> b_col, b_row;       ///< block: first baseband bin, table row
-    std::vector<int> b_klo, b_khi;       ///< block: line span
-    std::vector<float> beta_re;          ///< one line's β, deinterleaved
+    std::vector<float> b_x, b_y, b_z; ///< block: scatterer in cp
+    std::vector<float> b_are, b_aim;  ///< block: complex amplitude
+    std::vector<float> b_w0, b_w1;    ///< block: weights of grid rows m0, m0 + 1
+    std::vector<int> b_col, b_row;    ///< block: first baseband bin, table row
+    std::vector<int> b_grow;          ///< block: grid row m0 (-1: outside the image)
+    std::vector<float> lateral;       ///< one line's lateral sum, complex interleaved
+    std::vector<float> beta_re;       ///< one line's β, deinterleaved
     std::vector<float> beta_im;
     std::vector<float> phase_out; ///< one output phase of a line
     std::vector<float> line_out;
@@ -297,10 +323,12 @@ private:
   std::vector<Part> parts_; ///< kRfParts
   void process(Part& w, float* beta, const float* sx, const float* sy, const float* sz, const float* sa,
                std::size_t count) noexcept;
-  [[nodiscard]] float* part_beta(int part) noexcept;
-  /// kRfParts x lines x 2 bins: each part's baseband bins β, complex interleaved
-  std::vector<float> beta_;
-  std::size_t beta_off_ = 0; ///< floats before the first 32-byte aligned line
+  [[nodiscard]] float* part_grid(int part) noexcept;
+  /// Grid rows [first, last) that line k's lateral sum reads.
+  [[nodiscard]] LineRange grid_rows_of(LineRange lines) const noexcept;
+  /// kRfParts x grid_rows x 2 bins: each part's stage-1 grid, complex interleaved
+  std::vector<float> grid_;
+  std::size_t grid_off_ = 0; ///< floats before the first 32-byte aligned row
   // The frame prepare_frame() set up, read by the parts.
   struct Run {
     std::size_t first = 0; ///< index in the pool (or the explicit list)
