@@ -487,7 +487,8 @@ void RfSimulator::plan_field() {
   slot_cell_.assign(static_cast<std::size_t>(slots_), std::numeric_limits<int>::min());
   slot_count_.assign(static_cast<std::size_t>(slots_), 0);
   slot_stamp_.assign(static_cast<std::size_t>(slots_), 0);
-  slot_sub_.assign(static_cast<std::size_t>(slots_) * (kSubSlabs + 1), 0);
+  slot_sub_.assign(static_cast<std::size_t>(slots_) * (kKeyGroups + 1), 0);
+  frame_cells_.assign(static_cast<std::size_t>(slots_), FrameCell{});
   sort_key_.assign(static_cast<std::size_t>(slot_capacity_), 0.0);
   sort_index_.assign(static_cast<std::size_t>(slot_capacity_), 0);
   sort_tmp_.assign(static_cast<std::size_t>(slot_capacity_), 0.0f);
@@ -541,20 +542,21 @@ void RfSimulator::realise_cell(int cell, int slot) noexcept {
     pool_y_[at] = static_cast<float>(p_ph.y());
     pool_z_[at] = static_cast<float>(p_ph.z());
     pool_a_[at] = static_cast<float>(a * ampl);
-    // Sort key: elevation sub-slab, then range band (kRangeBand_m), then
-    // scan line, then range, so a frame can skip the sub-slabs its beam does
-    // not reach, and the splat sweeps across the lines one band at a time
-    // (the bins of the ~7 lines an echo reaches are written again by the
-    // next bucket's echoes a few kB later, not a whole bucket's 70 kB sweep
-    // later; BM_RfFramePaper measured the same as the (line, range) order
-    // on a busy machine, within the noise).
+    // Sort key: range band (kRangeBand_m), then elevation sub-slab, then
+    // scan line, then range, so a frame can take each band's sub-slabs its
+    // beam reaches as one run, and the splat sweeps all cells' echoes of a
+    // band across the grid before the next band (a band's rows of the grid,
+    // ~100 kB, stay in cache; with sub-slab first each cell swept the whole
+    // 5.6 MB grid again). Range alone within a (band, sub-slab) group, so
+    // that consecutive echoes land on other rows, measured slower
+    // (BM_RfFramePaper +20 %: the rows' cache lines, not the stores, limit).
     const double band = std::clamp(std::floor((r - f.r0) / kRangeBand_m), 0.0, kRangeBands - 1.0);
     const double bucket =
         std::clamp(std::floor(th / pr.line_pitch_rad) + 0.5 * kBucketKeys, 0.0, kBucketKeys - 1.0);
     const double sub = std::clamp(std::floor((p_pl.z() / kElevationCell_m - cell) * kSubSlabs), 0.0,
                                   static_cast<double>(kSubSlabs - 1));
     sort_key_[static_cast<std::size_t>(n)] =
-        (sub * kRangeBands + band) * kBucketKeys + bucket + r / (f.r0 + f.depth + f.margin + 1.0);
+        (band * kSubSlabs + sub) * kBucketKeys + bucket + r / (f.r0 + f.depth + f.margin + 1.0);
     sort_index_[static_cast<std::size_t>(n)] = static_cast<std::uint32_t>(n);
     ++n;
   }
@@ -568,14 +570,14 @@ void RfSimulator::realise_cell(int cell, int slot) noexcept {
     }
     std::copy_n(sort_tmp_.begin(), n, v->begin() + static_cast<std::ptrdiff_t>(base));
   }
-  // Sub-slab starts of the sorted cell.
-  int* starts = slot_sub_.data() + static_cast<std::size_t>(slot) * (kSubSlabs + 1);
-  std::fill_n(starts, kSubSlabs + 1, 0);
+  // (Band, sub-slab) starts of the sorted cell.
+  int* starts = slot_sub_.data() + static_cast<std::size_t>(slot) * (kKeyGroups + 1);
+  std::fill_n(starts, kKeyGroups + 1, 0);
   for (int i = 0; i < n; ++i) {
     const double key = sort_key_[sort_index_[static_cast<std::size_t>(i)]];
-    ++starts[static_cast<int>(std::floor(key / (kRangeBands * kBucketKeys))) + 1];
+    ++starts[static_cast<int>(std::floor(key / kBucketKeys)) + 1];
   }
-  std::partial_sum(starts, starts + kSubSlabs + 1, starts);
+  std::partial_sum(starts, starts + kKeyGroups + 1, starts);
   slot_cell_[static_cast<std::size_t>(slot)] = cell;
   slot_count_[static_cast<std::size_t>(slot)] = n;
   ++cells_realised_;
@@ -728,7 +730,7 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   u_nodes_f_.assign(static_cast<std::size_t>(u_nodes_.size()), 0.0f);
   plan_field();
   pl0_M_ph_ = field_.ph_M_pl0.inverse();
-  frame_runs_.assign(static_cast<std::size_t>(slots_) + 1, Run{});
+  frame_runs_.assign(static_cast<std::size_t>(slots_) * static_cast<std::size_t>(kRangeBands) + 1, Run{});
 }
 
 void RfSimulator::set_scatterers(Scatterers s) {
@@ -1002,6 +1004,7 @@ bool RfSimulator::prepare_frame(const ContactSolution& solution, const Eigen::Is
     // [z_lo - margin, z_hi + margin] (their scatterers are the only ones
     // the beam weighs; the others would add zeros).
     const double sub_m = kElevationCell_m / kSubSlabs;
+    int cells = 0;
     for (int c = c_lo; c < c_hi; ++c) {
       const int slot = slot_for(c);
       const double z0 = c * kElevationCell_m;
@@ -1010,11 +1013,24 @@ bool RfSimulator::prepare_frame(const ContactSolution& solution, const Eigen::Is
           std::clamp(static_cast<int>(std::floor((z_lo - margin - z0) / sub_m - slack)), 0, kSubSlabs);
       const int sub_hi = std::clamp(static_cast<int>(std::floor((z_hi + margin - z0) / sub_m + slack)) + 1,
                                     sub_lo, kSubSlabs);
-      const int* starts = slot_sub_.data() + static_cast<std::size_t>(slot) * (kSubSlabs + 1);
-      const std::size_t base = static_cast<std::size_t>(slot) * static_cast<std::size_t>(slot_capacity_) +
-                               static_cast<std::size_t>(starts[sub_lo]);
-      frame_runs_[static_cast<std::size_t>(frame_run_count_++)] =
-          Run{base, static_cast<std::size_t>(starts[sub_hi] - starts[sub_lo])};
+      frame_cells_[static_cast<std::size_t>(cells++)] = FrameCell{slot, sub_lo, sub_hi};
+    }
+    // Runs band by band across the cells (each band's rows of the grid
+    // stay in cache while all cells add to them), each the cell's
+    // sub-slabs [sub_lo, sub_hi) of the band.
+    for (int band = 0; band < static_cast<int>(kRangeBands); ++band) {
+      for (int i = 0; i < cells; ++i) {
+        const FrameCell& fc = frame_cells_[static_cast<std::size_t>(i)];
+        const int* starts = slot_sub_.data() + static_cast<std::size_t>(fc.slot) * (kKeyGroups + 1);
+        const int lo = starts[band * kSubSlabs + fc.sub_lo];
+        const int hi = starts[band * kSubSlabs + fc.sub_hi];
+        if (hi > lo) {
+          frame_runs_[static_cast<std::size_t>(frame_run_count_++)] =
+              Run{static_cast<std::size_t>(fc.slot) * static_cast<std::size_t>(slot_capacity_) +
+                      static_cast<std::size_t>(lo),
+                  static_cast<std::size_t>(hi - lo)};
+        }
+      }
     }
   }
   // Stage 2's noise: the table holds two frames of N(0,1); a random start in

@@ -36,8 +36,9 @@
 /// probe can move any distance in elevation and come back to the same
 /// speckle. Realising a cell (~60 k scatterers for the paper's phantom)
 /// costs a few ms in the frame that first needs it. Within a cell the
-/// scatterers are sorted by elevation sub-slab (kSubSlabs of the cell's
-/// thickness), then scan line, then range: a frame takes only the sub-slabs
+/// scatterers are sorted by range band, then elevation sub-slab (kSubSlabs
+/// of the cell's thickness), then scan line, then range: a frame takes, band
+/// by band across its cells, only the sub-slabs
 /// that overlap its reach, so the cells at the beam's elevation edges cost
 /// only the part the beam can weigh (the paper frame: 15 % fewer scatterers,
 /// about 13 % less time, bench_sim BM_RfFramePaper).
@@ -279,11 +280,20 @@ private:
   std::vector<std::uint64_t> slot_stamp_; ///< frame that last used the slot
   /// Elevation sub-slabs of a cell: a slot's scatterers are sorted by sub-slab first.
   static constexpr int kSubSlabs = 4;
-  /// Sort key of a cell's scatterers (realise_cell): sub-slab, range band, scan-line bucket, range.
+  /// Sort key of a cell's scatterers (realise_cell): range band, sub-slab, scan-line bucket, range.
   static constexpr double kRangeBand_m = 0.004; ///< range band about pl0's arc centre
-  static constexpr double kRangeBands = 64.0;  ///< bands per sub-slab in the key (deeper ones share the last)
-  static constexpr double kBucketKeys = 512.0; ///< scan-line buckets floor(θ / pitch) + 256 in the key
-  std::vector<int> slot_sub_;                  ///< slots x (kSubSlabs + 1): start of each sub-slab in a slot
+  static constexpr double kRangeBands = 64.0;   ///< bands in the key (deeper ones share the last)
+  static constexpr double kBucketKeys = 512.0;  ///< scan-line buckets floor(θ / pitch) + 256 in the key
+  /// (Range band, sub-slab) groups of the key, band-major.
+  static constexpr int kKeyGroups = static_cast<int>(kRangeBands) * kSubSlabs;
+  std::vector<int> slot_sub_; ///< slots x (kKeyGroups + 1): start of each (band, sub-slab) group in a slot
+  /// A cell of the frame: its slot and the sub-slabs [sub_lo, sub_hi) its beam reaches.
+  struct FrameCell {
+    int slot = 0;
+    int sub_lo = 0;
+    int sub_hi = 0;
+  };
+  std::vector<FrameCell> frame_cells_; ///< cell_slots() entries
   std::vector<double> sort_key_;
   std::vector<std::uint32_t> sort_index_;
   std::vector<float> sort_tmp_;
@@ -334,7 +344,7 @@ private:
     std::size_t first = 0; ///< index in the pool (or the explicit list)
     std::size_t count = 0;
   };
-  std::vector<Run> frame_runs_; ///< cell_slots() + 1 entries, frame_run_count_ used
+  std::vector<Run> frame_runs_; ///< cell_slots() x kRangeBands + 1 entries, frame_run_count_ used
   int frame_run_count_ = 0;
   std::size_t noise_start_ = 0;
   detail::ToProbeParams to_probe_{};
