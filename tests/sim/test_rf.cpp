@@ -110,9 +110,9 @@ TEST(Rf, FullyDevelopedSpeckleHasRayleighEnvelopeSnr) {
   EXPECT_NEAR(std::sqrt(rf2 / m), sc.rf.signal_rms_counts, 0.1 * sc.rf.signal_rms_counts);
 }
 
-/// One scatterer on the axis of line `u` at range depth `depth_m` below the
-/// arc.
-Scatterers one_scatterer(const ProbeParams& p, int u, double depth_m) {
+/// One scatterer at (fractional) line position `u` at range depth `depth_m`
+/// below the arc.
+Scatterers one_scatterer(const ProbeParams& p, double u, double depth_m) {
   const double th = (u - 0.5 * (p.lines - 1)) * p.line_pitch_rad;
   const double r = p.radius_m + depth_m;
   Scatterers s;
@@ -296,6 +296,28 @@ TEST(Rf, DeformationMovesDeepScatterersLessThanTheProbe) {
   EXPECT_GT(lag, -0.8 * full);
 }
 
+/// How closely the samples a(i) of one frame follow b(i), i < n: their
+/// correlation, the RMS of a - b relative to b's RMS, the largest |a - b|.
+struct Agreement {
+  double correlation = 0.0;
+  double rel_rms = 0.0;
+  double worst = 0.0;
+};
+template <class A, class B>
+Agreement agreement(std::size_t n, A a, B b) {
+  double ab = 0.0, aa = 0.0, bb = 0.0, e2 = 0.0, worst = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double x = a(i);
+    const double y = b(i);
+    ab += x * y;
+    aa += x * x;
+    bb += y * y;
+    e2 += (x - y) * (x - y);
+    worst = std::max(worst, std::abs(x - y));
+  }
+  return {ab / std::sqrt(aa * bb), std::sqrt(e2 / bb), worst};
+}
+
 /// The model of the file comment of rf.hpp summed directly: every scatterer,
 /// every line, every sample at the full rate, in double, no cutoff:
 ///   RF_k(n) = S Σ_i a_i w_lat(r_i (θ_i - θ_k)) w_el(z_i) env(n/fs - τ_i) cos(2π f0 (n/fs - τ_i)).
@@ -357,26 +379,63 @@ TEST(Rf, BasebandSynthesisMatchesTheDirectSumAtTheFullRate) {
   sim.set_scatterers(s);
   const io::RfFrame f = synth(sim, probe_at(0.0, 0.0));
   const std::vector<double> ref = naive_rf(sc, s, sim.amplitude_scale());
-  double ab = 0.0, aa = 0.0, bb = 0.0, e2 = 0.0;
-  for (int k = 0; k < sc.probe.lines; ++k) {
-    for (int n = 0; n < sc.probe.samples; ++n) {
-      const double a = f.at(k, n);
-      const double b = ref[static_cast<std::size_t>(k) * static_cast<std::size_t>(sc.probe.samples) +
-                           static_cast<std::size_t>(n)];
-      ab += a * b;
-      aa += a * a;
-      bb += b * b;
-      e2 += (a - b) * (a - b);
-    }
-  }
-  const double rho = ab / std::sqrt(aa * bb);
-  const double rel_rms = std::sqrt(e2 / bb);
-  std::printf("baseband vs direct sum: correlation %.5f, RMS error %.2f %% of the RMS (%.0f counts)\n", rho,
-              100.0 * rel_rms, std::sqrt(bb / static_cast<double>(f.size())));
+  ASSERT_EQ(ref.size(), f.size()); // both line by line
+  const Agreement ag = agreement(
+      f.size(), [&](std::size_t i) { return static_cast<double>(f.data[i]); },
+      [&](std::size_t i) { return ref[i]; });
+  const double rho = ag.correlation;
+  const double rel_rms = ag.rel_rms;
+  std::printf("baseband vs direct sum: correlation %.5f, RMS error %.2f %% of the RMS\n", rho,
+              100.0 * rel_rms);
   // The lateral and elevation cutoffs at 2.5 σ drop erfc(2.5) = 4e-4 of each
   // beam's energy (about 2 % RMS each); the cascade's own error is < 0.1 %.
   EXPECT_GT(rho, 0.999);
   EXPECT_LT(rel_rms, 0.04);
+}
+
+// The lateral beam of the fine-angle grid (rf.hpp: two rows per echo,
+// the lateral Gaussian per bin): one scatterer's envelope across the lines
+// at its echo against w_lat(s_k) = exp(-s_k² / (2 σ_l²)), s_k = r (θ - θ_k)
+// the arc length to line k, for scatterers on a line, between grid rows
+// (the linear split's worst case, half a row) and between lines, near the
+// probe and at the paper's depth. Error bound: h² / (8 σ_θ²) of the peak
+// from the split (3.7 % at 90 mm, σ_θ = 0.46 pitch, h = pitch / 4), the
+// 2.5 σ cut's 4.4 % beyond it; 5 % of the peak allows the int16 rounding.
+TEST(Rf, LateralProfileAcrossLinesIsTheBeamsGaussian) {
+  Scenario sc = small_scenario();
+  sc.probe.samples = 5120;        // 98 mm
+  sc.rf.signal_rms_counts = 50.0; // one scatterer: keep its peak inside int16
+  const double sig_l = sc.rf.lateral_fwhm_m / (2.0 * std::sqrt(2.0 * std::log(2.0)));
+  const int u0 = 24;
+  RfSimulator sim(sc);
+  for (const double depth : {0.008, 0.045, 0.090}) {
+    sim.set_scatterers(one_scatterer(sc.probe, u0, depth));
+    const io::RfFrame on_line = synth(sim, probe_at(0.0, 0.0));
+    const auto e0 = envelope(on_line.line(u0));
+    const int peak = static_cast<int>(std::max_element(e0.begin(), e0.end()) - e0.begin());
+    const double ref = e0[static_cast<std::size_t>(peak)]; // w_lat(0) = 1
+    const double r = sc.probe.radius_m + depth;
+    double worst = 0.0;
+    for (const double frac : {0.0, 0.125, 0.3, 0.5}) { // 0.125: half a grid row off
+      sim.set_scatterers(one_scatterer(sc.probe, u0 + frac, depth));
+      const io::RfFrame f = synth(sim, probe_at(0.0, 0.0));
+      for (int k = u0 - 8; k <= u0 + 8; ++k) {
+        const auto e = envelope(f.line(k));
+        // The envelope's peak near the echo (within a pulse).
+        double got = 0.0;
+        for (int v = peak - 8; v <= peak + 8; ++v) {
+          got = std::max(got, e[static_cast<std::size_t>(v)]);
+        }
+        const double s_k = r * (frac - (k - u0)) * sc.probe.line_pitch_rad;
+        const double expected = std::exp(-s_k * s_k / (2.0 * sig_l * sig_l));
+        worst = std::max(worst, std::abs(got / ref - expected));
+        EXPECT_NEAR(got / ref, expected, 0.05)
+            << "depth " << depth << " m, line " << k << ", offset " << frac;
+      }
+    }
+    std::printf("lateral profile at %.0f mm (sigma %.2f line pitches): largest error %.2f %% of the peak\n",
+                depth * 1e3, sig_l / (r * sc.probe.line_pitch_rad), 100.0 * worst);
+  }
 }
 
 TEST(Rf, FramesAreDeterministicForASeed) {
@@ -496,18 +555,13 @@ TEST(Rf, SubSlabCullingDropsOnlyScatterersOutsideTheBeam) {
     const std::size_t culled = field.last_frame_scatterers();
     const io::RfFrame b = synth(listed, pose, s);
     EXPECT_LT(culled, listed.last_frame_scatterers()); // the culling did skip scatterers
-    double ab = 0.0, aa = 0.0, bb = 0.0;
-    int worst = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      ab += static_cast<double>(a.data[i]) * b.data[i];
-      aa += static_cast<double>(a.data[i]) * a.data[i];
-      bb += static_cast<double>(b.data[i]) * b.data[i];
-      worst = std::max(worst, std::abs(a.data[i] - b.data[i]));
-    }
-    std::printf("sub-slab culling: %zu of %zu scatterers, correlation %.7f, largest difference %d counts\n",
-                culled, listed.last_frame_scatterers(), ab / std::sqrt(aa * bb), worst);
-    EXPECT_GT(ab / std::sqrt(aa * bb), 0.999999);
-    EXPECT_LE(worst, 2); // int16 rounding of sums taken in another order
+    const Agreement ag = agreement(
+        a.size(), [&](std::size_t i) { return static_cast<double>(a.data[i]); },
+        [&](std::size_t i) { return static_cast<double>(b.data[i]); });
+    std::printf("sub-slab culling: %zu of %zu scatterers, correlation %.7f, largest difference %.0f counts\n",
+                culled, listed.last_frame_scatterers(), ag.correlation, ag.worst);
+    EXPECT_GT(ag.correlation, 0.999999);
+    EXPECT_LE(ag.worst, 2.0); // int16 rounding of sums taken in another order
   }
 }
 
