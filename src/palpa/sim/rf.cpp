@@ -674,8 +674,9 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
     const double cut_l = beam_cutoff_sigmas * sig_l;
     const double h = pr.line_pitch_rad / bb_.sub_lines;
     const int half = bb_.lateral_half;
-    lat_w_.assign(static_cast<std::size_t>(half + 1) * 2 * bins, 0.0f);
-    lat_bins_.assign(static_cast<std::size_t>(half + 1), 0);
+    const auto taps = static_cast<std::size_t>(half) + 1;
+    lat_w_.assign(taps * 2 * bins, 0.0f);
+    lat_bins_.assign(taps, 0);
     for (int t = 0; t <= half; ++t) {
       for (std::size_t j = 0; j < bins; ++j) {
         const double n = std::max(0.0, static_cast<double>(bb_.decimation) * static_cast<double>(j) -

@@ -331,7 +331,7 @@ private:
     std::size_t processed = 0; ///< scatterers this part went through in the last frame
   };
   std::vector<Part> parts_; ///< kRfParts
-  void process(Part& w, float* beta, const float* sx, const float* sy, const float* sz, const float* sa,
+  void process(Part& w, float* grid, const float* sx, const float* sy, const float* sz, const float* sa,
                std::size_t count) noexcept;
   [[nodiscard]] float* part_grid(int part) noexcept;
   /// Grid rows [first, last) that line k's lateral sum reads.
