@@ -78,7 +78,13 @@
 /// cut's own 4.4 %, well under it nearer the probe (test:
 /// Rf.LateralProfileAcrossLinesIsTheBeamsGaussian). Work: the splat of
 /// two rows per echo instead of the ~3.5 lines (7 near the probe) an echo
-/// reaches.
+/// reaches, for a lateral sum per line and a grid of 5.6 MB per part (the
+/// per-line bins were 1.3 MB) to clear. Measured (bench_sim, one core, load
+/// 9 from other builds, medians of 5, both in one run): BM_RfFramePaper
+/// 22.9 ms CPU against 27.1 ms with the per-line splat, BM_RfFrameFixedCost
+/// 3.8 against 1.9 ms; the splat's time is its loads of the grid (perf),
+/// not the number of its stores (unaligned 64-byte windows, 4 stores an
+/// echo instead of 6, measured the same).
 ///
 /// Parts (issue 16 item 3). A frame is always computed in kRfParts fixed
 /// parts: part p takes the p-th half of every cell's run of scatterers
