@@ -39,6 +39,7 @@
 #include "palpa/transport/igtl/scanner.hpp"
 #include "palpa/transport/ros2/force_sensor.hpp"
 #include "palpa/transport/ros2/robot.hpp"
+#include "station_robot.hpp"
 
 using namespace palpa;
 namespace r2 = palpa::transport::ros2;
@@ -132,15 +133,7 @@ TEST(RunDevices, ModulusStageOnAWorldStationsForceAndRfIsStifferOverEveryInclusi
   std::thread world([&] { (void)station.run(120.0, &stop_world, nullptr); });
 
   const r2::Participant participant(wp.domain);
-  r2::Ros2RobotParams rp;
-  rp.joints = station.joint_names();
-  rp.urdf = cfg.product.robot.urdf;
-  rp.base_link = cfg.product.robot.base_link;
-  rp.tip_link = cfg.product.robot.tip_link;
-  rp.e_M_s =
-      geometry::make_pose(geometry::Matrix3::Identity(), {0.0, 0.0, cfg.product.robot.sensor_offset_m});
-  rp.s_M_cp = cfg.product.robot.s_M_cp();
-  rp.stale_after_s = 0.1;
+  const r2::Ros2RobotParams rp = test::station_robot_params(cfg, station, 0.1);
   r2::Ros2Robot robot(participant, rp);
   r2::Ros2ForceSensorParams fp;
   fp.frame_id = "ft_sensor";

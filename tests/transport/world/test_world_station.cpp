@@ -25,6 +25,7 @@
 #include "palpa/transport/igtl/scanner.hpp"
 #include "palpa/transport/ros2/force_sensor.hpp"
 #include "palpa/transport/ros2/robot.hpp"
+#include "station_robot.hpp"
 #include "wait.hpp"
 
 using namespace palpa;
@@ -190,15 +191,7 @@ TEST(WorldStation, PalpasRos2RobotAndForceSensorDriveTheStation) {
   const runtime::SessionConfig cfg = runtime::load_session_config(kScenario);
   runtime::WorldStation station(cfg, params(187, true, false, false));
   const r2::Participant palpa(params(187, true, false, false).domain);
-  r2::Ros2RobotParams rp;
-  rp.joints = station.joint_names();
-  rp.urdf = cfg.product.robot.urdf;
-  rp.base_link = cfg.product.robot.base_link;
-  rp.tip_link = cfg.product.robot.tip_link;
-  rp.e_M_s =
-      geometry::make_pose(geometry::Matrix3::Identity(), {0.0, 0.0, cfg.product.robot.sensor_offset_m});
-  rp.s_M_cp = cfg.product.robot.s_M_cp();
-  rp.stale_after_s = 0.05;
+  const r2::Ros2RobotParams rp = test::station_robot_params(cfg, station, 0.05);
   r2::Ros2Robot robot(palpa, rp);
   robot.configure();
   robot.activate();
