@@ -477,7 +477,7 @@ void ConsoleObserver::Impl::telemetry(const runtime::TickView& v) noexcept {
   c.overruns = so.total_overruns;
   c.frame_id = v.elastogram != nullptr ? v.elastogram->frame_id : 0;
   c.frame_rate_hz = frame_rate_hz;
-  c.rf_latency_s = v.elastogram != nullptr ? v.clock_s - v.elastogram->timestamp_s : 0.0;
+  c.rf_latency_s = v.elastogram != nullptr ? v.clock_s - v.elastogram->strain->timestamp_s : 0.0;
   tick_times.stats(c.tick_us_median, c.tick_us_p99, c.tick_us_max);
   c.roi_valid = o.haptic_on;
   c.roi_u = r.last().roi_u;

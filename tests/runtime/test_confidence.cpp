@@ -8,6 +8,7 @@
 
 #include "palpa/elasto/estimator.hpp"
 #include "palpa/haptics/virtual_probe.hpp"
+#include "palpa/runtime/imaging.hpp"
 #include "synthetic_rf.hpp"
 
 namespace palpa {
@@ -95,4 +96,32 @@ TEST(ElastogramConfidence, AMapOfTheWrongSizeIsRefused) {
 }
 
 } // namespace
+
+// A scanner stamps its frames on its own clock (Unix time over ROS 2 or
+// OpenIGTLink); the haptic loop and the supervisor measure an elastogram's
+// age on the product's clock. The published elastogram carries the time the
+// product took its post frame, the strain map the frame's own stamp.
+TEST(ImagingPipeline, TheElastogramsTimeIsWhenTheProductTookThePostFrameNotTheScannersStamp) {
+  elasto::test::SyntheticParams sp;
+  sp.seed = 8;
+  auto pair = elasto::test::make_pair(sp, elasto::test::uniform_strain(0.01));
+  constexpr double kUnix = 1.7e9; // the scanner's clock
+  runtime::ImagingPipeline imaging(runtime::ImagingParams{}, pair.pre);
+  EXPECT_EQ(imaging.latest(), nullptr);
+  const auto push = [&](const io::RfFrame& f, double stamp, double taken) {
+    imaging.input().data = f.data;
+    imaging.input().timestamp_s = stamp;
+    imaging.input().frame_id = f.frame_id;
+    imaging.submit(taken);
+    imaging.wait();
+  };
+  push(pair.pre, kUnix, 12.000);
+  push(pair.post, kUnix + 0.025, 12.031);
+  const haptics::Elastogram* e = imaging.latest();
+  ASSERT_NE(e, nullptr);
+  ASSERT_NE(e->strain, nullptr);
+  EXPECT_DOUBLE_EQ(e->timestamp_s, 12.031);
+  EXPECT_DOUBLE_EQ(e->strain->timestamp_s, kUnix + 0.025);
+}
+
 } // namespace palpa

@@ -40,7 +40,7 @@ struct Rig {
   void feed(runtime::ModulusStage& s, std::uint64_t k) {
     frame.timestamp_s = 0.025 * static_cast<double>(k);
     frame.frame_id = k + 1;
-    const runtime::ImagingFrame f{frame, k, k >= 4, k >= 4 ? k - 4 : 0, strain};
+    const runtime::ImagingFrame f{frame, k, k >= 4, k >= 4 ? k - 4 : 0, strain, frame.timestamp_s};
     s.on_frame(f);
   }
 };
@@ -105,10 +105,10 @@ TEST(ModulusStage, WithTheTakenClockTheForcesAreThoseAtTheTimesTheFramesWereTake
     std::vector<runtime::PublishedModulus> seen;
     stage.on_published([&](const runtime::PublishedModulus& m) { seen.push_back(m); });
     for (std::uint64_t k = 0; k < 30; ++k) {
-      stage.taken(k, 0.025 * static_cast<double>(k) + kTakeLag); // owner, before the push
       rig.frame.timestamp_s = kScannerEpoch + 0.025 * static_cast<double>(k);
       rig.frame.frame_id = k + 1;
-      stage.on_frame({rig.frame, k, k >= 4, k >= 4 ? k - 4 : 0, rig.strain});
+      stage.on_frame(
+          {rig.frame, k, k >= 4, k >= 4 ? k - 4 : 0, rig.strain, 0.025 * static_cast<double>(k) + kTakeLag});
     }
     stage.finish();
     if (clock == runtime::ModulusStage::FrameClock::frame) {

@@ -325,7 +325,7 @@ TEST(RfRecordingObserver, EachFrameGetsThePoseAndForceTakenWithItAndAFrameTakenW
       }
       rf.frame_id = 100 + k;
       rf.timestamp_s = 0.025 * static_cast<double>(k);
-      obs.on_frame(palpa::runtime::ImagingFrame{rf, k, false, 0, no_strain});
+      obs.on_frame(palpa::runtime::ImagingFrame{rf, k, false, 0, no_strain, rf.timestamp_s});
     }
     std::vector<std::string> notes;
     obs.close(notes);

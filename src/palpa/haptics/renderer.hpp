@@ -70,10 +70,14 @@ struct Elastogram {
   const io::FloatMap* strain = nullptr;
   const io::FloatMap* confidence = nullptr;
   double reference_strain = 0.0;
+  /// When the product took the pair's post frame, on its own clock (the
+  /// haptic input's t_s): what the staleness checks measure age from. Not the
+  /// frame's own stamp (strain->timestamp_s), which is the scanner's clock,
+  /// e.g. Unix time over ROS 2 or OpenIGTLink.
   double timestamp_s = 0.0;
   std::uint64_t frame_id = 0;
   /// The latest Young's modulus map (Pa, NaN = none) on the strain's grid,
-  /// or null; its post frame's stamp.
+  /// or null; when its post frame was taken, on the same clock.
   const io::FloatMap* modulus = nullptr;
   double modulus_timestamp_s = 0.0;
 };

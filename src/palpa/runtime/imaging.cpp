@@ -26,7 +26,8 @@ ImagingPipeline::ImagingPipeline(const ImagingParams& p, const io::RfFrame& fram
       strain_tpl_(sequence_.output()), in_(frame_template), buffer_(empty_slot(strain_tpl_)),
       stage_([this] { run(); }) {}
 
-void ImagingPipeline::submit() {
+void ImagingPipeline::submit(double taken_s) {
+  in_taken_s_ = taken_s;
   pending_ = true;
   stage_.submit();
 }
@@ -80,9 +81,10 @@ void ImagingPipeline::run() {
     slot.reference_strain = haptics::reference_strain(slot.strain);
     slot.frame_id = in_.frame_id;
     slot.strain.frame_id = in_.frame_id;
-    slot.timestamp_s = in_.timestamp_s;
+    slot.strain.timestamp_s = in_.timestamp_s;
+    slot.timestamp_s = in_taken_s_;
   }
-  const ImagingFrame f{in_, push, ok, r.pre_frame, slot.strain};
+  const ImagingFrame f{in_, push, ok, r.pre_frame, slot.strain, in_taken_s_};
   for (ImagingObserver* o : observers_) {
     o->on_frame(f);
   }

@@ -41,7 +41,8 @@ struct PublishedElastogram {
   io::FloatMap confidence; ///< lowest peak NCC over each strain kernel (elasto::strain_confidence)
   bool has_confidence = false;
   double reference_strain = 0.0;
-  double timestamp_s = 0.0; ///< RF frame time
+  double timestamp_s =
+      0.0; ///< when the post frame was taken, product clock (strain.timestamp_s: the frame's own)
   std::uint64_t frame_id = 0;
 };
 
@@ -52,6 +53,7 @@ struct ImagingFrame {
   bool published;             ///< a new elastogram passed the gate: strain holds it
   std::uint64_t pre_push;     ///< push order of the pair's pre frame (if published)
   const io::FloatMap& strain; ///< the estimate (meaningful if published)
+  double taken_s; ///< when the product took the frame, on its clock (rf.timestamp_s: the scanner's)
 };
 
 class ImagingObserver {
@@ -81,7 +83,8 @@ public:
 
   /// The frame the next submit() processes (owner, while idle).
   [[nodiscard]] io::RfFrame& input() noexcept { return in_; }
-  void submit();
+  /// Processes input(), taken at `taken_s` on the product's clock.
+  void submit(double taken_s);
   [[nodiscard]] bool busy() { return stage_.busy(); }
   [[nodiscard]] bool pending() const noexcept { return pending_; }
   /// Blocks until the stage is idle; rethrows what it (or an observer) threw.
@@ -106,6 +109,7 @@ private:
   elasto::SequenceEstimator sequence_;
   io::FloatMap strain_tpl_;
   io::RfFrame in_;
+  double in_taken_s_ = 0.0;
   util::TripleBuffer<PublishedElastogram> buffer_;
   haptics::Elastogram view_{};
   bool have_view_ = false;

@@ -87,6 +87,7 @@ void ModulusStage::collect() {
   }
   PublishedModulus& slot = buffer_.write_buffer();
   slot.timestamp_s = job_.timestamp_s;
+  slot.taken_s = job_.taken_s;
   slot.pre_timestamp_s = job_.pre_timestamp_s;
   slot.force_pre_N = job_.force_pre_N;
   slot.force_increment_N = job_.force_increment_N;
@@ -108,18 +109,10 @@ void ModulusStage::collect() {
   }
 }
 
-void ModulusStage::taken(std::uint64_t push_index, double clock_s) noexcept {
-  if (clock_ == FrameClock::taken) {
-    force_stamps_[push_index % kStampRing] = clock_s;
-  }
-}
-
 void ModulusStage::on_frame(const ImagingFrame& f) {
   const double t = f.rf.timestamp_s; // the pairing's and the map's time (the elastogram's)
   frame_stamps_[f.push_index % kStampRing] = t;
-  if (clock_ == FrameClock::frame) {
-    force_stamps_[f.push_index % kStampRing] = t;
-  }
+  force_stamps_[f.push_index % kStampRing] = clock_ == FrameClock::taken ? f.taken_s : t;
   const double period = 1.0 / setup_.rate_hz;
   constexpr double kEps = 1e-9;
   if (in_flight_ && (realtime_ ? !stage_.busy() : t + kEps >= job_.timestamp_s + period)) {
@@ -145,6 +138,7 @@ void ModulusStage::on_frame(const ImagingFrame& f) {
   }
   strain_in_.data = f.strain.data; // same size: no allocation
   job_.timestamp_s = t;
+  job_.taken_s = f.taken_s;
   job_.pre_timestamp_s = t_pre;
   job_.force_pre_N = f_pre;
   job_.force_increment_N = f_post - f_pre;

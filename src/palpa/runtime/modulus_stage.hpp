@@ -15,8 +15,8 @@
 /// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre), each the mean over
 /// ± force_window_s of the stamp. Which stamp: FrameClock::frame, the RF
 /// frame's own (palpa sim: the world's frames and force samples share its
-/// clock); FrameClock::taken, the time the product took the frame, on the
-/// force sensor's clock (palpa run: a scanner stamps its frames on its own
+/// clock); FrameClock::taken, the time the product took the frame
+/// (ImagingFrame::taken_s), on the force sensor's clock (palpa run: a scanner stamps its frames on its own
 /// clock, the sensor's samples are stamped on arrival; the frame's
 /// acquisition latency, a frame period at most, is not compensated, and it
 /// cancels in ΔF but for the force's change over it). Maps start warm from the previous one
@@ -59,6 +59,7 @@ namespace palpa::runtime {
 struct PublishedModulus {
   io::FloatMap modulus;     ///< E, Pa, on the strain grid (NaN where the strain was)
   double timestamp_s = 0.0; ///< the pair's post frame
+  double taken_s = 0.0;     ///< when the product took it, on its clock (ImagingFrame::taken_s)
   double pre_timestamp_s = 0.0;
   double force_pre_N = 0.0;
   double force_increment_N = 0.0;
@@ -88,10 +89,6 @@ public:
   /// allocate, throw): e.g. the run folder's modulus snapshots.
   void on_published(std::function<void(const PublishedModulus&)> f) { on_published_ = std::move(f); }
 
-  /// FrameClock::taken: the frame of push order `push_index` was taken at
-  /// `clock_s` (the force history's clock). Owner thread, before that
-  /// frame is pushed (the imaging stage idle: ordered by its hand-over).
-  void taken(std::uint64_t push_index, double clock_s) noexcept;
   /// Imaging thread (ImagingObserver).
   void on_frame(const ImagingFrame& f) override;
   /// Imaging side, at the end of the run: waits for the reconstruction in

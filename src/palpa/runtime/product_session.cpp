@@ -95,9 +95,8 @@ struct ScriptAlignment {
 /// the script is).
 class RealClockWorld final : public TimelineWorld {
 public:
-  RealClockWorld(const DeviceClock& c, const ScriptAlignment& a, RfRecordingObserver* rf_rec,
-                 ModulusStage* modulus)
-      : clock_(c), align_(a), rf_rec_(rf_rec), modulus_(modulus) {}
+  RealClockWorld(const DeviceClock& c, const ScriptAlignment& a, RfRecordingObserver* rf_rec)
+      : clock_(c), align_(a), rf_rec_(rf_rec) {}
   [[nodiscard]] double clock(double /*t*/) noexcept override { return clock_.now(); }
   /// `--record-rf`: the robot's measured pose and the force at the control
   /// tick that took the frame (the scanner's acquisition latency, a frame
@@ -106,9 +105,6 @@ public:
                    Mode /*mode*/) noexcept override {
     if (rf_rec_ != nullptr) {
       rf_rec_->taken(push_index, br_M_cp, f_meas_N);
-    }
-    if (modulus_ != nullptr) { // the frame's time on the force samples' clock (ModulusStage::FrameClock)
-      modulus_->taken(push_index, clock_.now());
     }
   }
   [[nodiscard]] double script_time(double t) const noexcept override {
@@ -126,7 +122,6 @@ private:
   const DeviceClock& clock_;
   const ScriptAlignment& align_;
   RfRecordingObserver* rf_rec_;
-  ModulusStage* modulus_;
 };
 
 /// The product-side operator of `palpa run` without the console: palpation
@@ -539,7 +534,7 @@ ProductRunResult run_product_session(const ProductSetup& product, const std::str
   topt.observers.push_back(&statuses);
   ScriptAlignment align;
   align.script = run.script ? &*run.script : nullptr;
-  RealClockWorld world(clock, align, rf_rec.get(), modulus.get());
+  RealClockWorld world(clock, align, rf_rec.get());
   RunOperator op(run.palpation_start_s, align);
   ProductTimeline timeline(
       run_timeline_setup(product, run, opt), topt, world, loop,

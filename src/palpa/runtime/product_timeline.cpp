@@ -300,7 +300,7 @@ void ProductTimeline::frame_boundary(double t, double clock) {
       with_modulus_ = *elastogram_;
       if (const PublishedModulus* m = parts_.modulus->latest()) {
         with_modulus_.modulus = &m->modulus;
-        with_modulus_.modulus_timestamp_s = m->timestamp_s;
+        with_modulus_.modulus_timestamp_s = m->taken_s;
       }
       elastogram_ = &with_modulus_;
     }
@@ -324,7 +324,7 @@ void ProductTimeline::frame_boundary(double t, double clock) {
       world_.snapshot_requested(t, to_string(loop_.mode()).data());
       ++next_snapshot_;
     }
-    imaging.submit();
+    imaging.submit(clock);
   }
   world_.next_frame(next_frame_clock_);
   next_frame_clock_ += s_.frame_period_s;
