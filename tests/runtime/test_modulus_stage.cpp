@@ -197,3 +197,40 @@ TEST(ModulusStage, PacedItDropsWhatComesWhileBusyAndSkipsPairsWithoutForce) {
   EXPECT_GT(late.skipped_force(), 0);
   EXPECT_EQ(late.latest(), nullptr);
 }
+
+// Paced palpa run: the imaging thread sees a frame a few ms after the
+// product took it, before the force samples of the next force_window_s
+// exist. The window then ends at the taken time, so the pair still finds
+// its forces (a window centred on it found none on an idle machine).
+TEST(ModulusStage, WithTheTakenClockTheForceWindowEndsWhenTheFrameWasTaken) {
+  Rig rig(1.0);
+  runtime::ForceHistory live{8192}; // filled only up to each frame's taken time
+  runtime::ModulusSetup s = setup();
+  s.force_window_s = 0.01;
+  runtime::ModulusStage stage(s, rig.frame, rig.strain, live, false,
+                              runtime::ModulusStage::FrameClock::taken);
+  std::vector<runtime::PublishedModulus> seen;
+  stage.on_published([&](const runtime::PublishedModulus& m) { seen.push_back(m); });
+  int pushed = 0;
+  for (std::uint64_t k = 0; k < 30; ++k) {
+    const double taken = 0.025 * static_cast<double>(k) + 0.004;
+    for (; 1e-3 * pushed <= taken + 1e-9; ++pushed) {
+      live.push(1e-3 * pushed, 5.0 + 2.0 * (1e-3 * pushed));
+    }
+    rig.frame.timestamp_s = 1.7e9 + 0.025 * static_cast<double>(k);
+    rig.frame.frame_id = k + 1;
+    stage.on_frame({rig.frame, k, k >= 4, k >= 4 ? k - 4 : 0, rig.strain, taken});
+  }
+  stage.finish();
+  ASSERT_EQ(seen.size(), 2u) << "skipped for the force: " << stage.skipped_force();
+  // Frame 0's window would start before the first sample: its pair is
+  // skipped, the next one taken.
+  EXPECT_EQ(seen[0].pre_push, 1u);
+  for (const auto& m : seen) {
+    // F = 5 + 2 t is linear: the mean over [taken − 2w, taken] is F(taken − w),
+    // to half a sample period (which samples at 1 ms fall inside the window's ends).
+    const double taken_pre = 0.025 * static_cast<double>(m.pre_push) + 0.004;
+    EXPECT_NEAR(m.force_pre_N, 5.0 + 2.0 * (taken_pre - 0.01), 1.5e-3);
+    EXPECT_NEAR(m.force_increment_N, 2.0 * 0.025 * static_cast<double>(m.post_push - m.pre_push), 1.5e-3);
+  }
+}

@@ -112,7 +112,12 @@ void ModulusStage::collect() {
 void ModulusStage::on_frame(const ImagingFrame& f) {
   const double t = f.rf.timestamp_s; // the pairing's and the map's time (the elastogram's)
   frame_stamps_[f.push_index % kStampRing] = t;
-  force_stamps_[f.push_index % kStampRing] = clock_ == FrameClock::taken ? f.taken_s : t;
+  // taken: the window [taken − 2w, taken], ending when the product took the
+  // frame. The samples after that instant do not exist yet when the imaging
+  // thread sees the frame a few ms later (a symmetric window found none on
+  // an idle machine), and the frame was acquired before it was taken anyway.
+  force_stamps_[f.push_index % kStampRing] =
+      clock_ == FrameClock::taken ? f.taken_s - setup_.force_window_s : t;
   const double period = 1.0 / setup_.rate_hz;
   constexpr double kEps = 1e-9;
   if (in_flight_ && (realtime_ ? !stage_.busy() : t + kEps >= job_.timestamp_s + period)) {

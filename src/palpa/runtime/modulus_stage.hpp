@@ -16,7 +16,9 @@
 /// ± force_window_s of the stamp. Which stamp: FrameClock::frame, the RF
 /// frame's own (palpa sim: the world's frames and force samples share its
 /// clock); FrameClock::taken, the time the product took the frame
-/// (ImagingFrame::taken_s), on the force sensor's clock (palpa run: a scanner stamps its frames on its own
+/// (ImagingFrame::taken_s), on the force sensor's clock, the window then
+/// ending at that time ([t − 2 force_window_s, t]: the later samples do not
+/// exist yet) (palpa run: a scanner stamps its frames on its own
 /// clock, the sensor's samples are stamped on arrival; the frame's
 /// acquisition latency, a frame period at most, is not compensated, and it
 /// cancels in ΔF but for the force's change over it). Maps start warm from the previous one
