@@ -96,7 +96,8 @@ struct StallFigures {
   std::uint64_t written = 0, dropped = 0, write_errors = 0, slow = 0;
   double max_write_us = 0.0, max_queue_us = 0.0, max_write_cpu_us = 0.0;
   std::uint64_t images_written = 0, images_dropped = 0;
-  std::uint64_t published = 0; ///< ticks not missed by this thread
+  std::uint64_t published = 0;  ///< ticks not missed by this thread
+  std::uint64_t superseded = 0; ///< values the writer found replaced by a newer one (Delivery::latest)
 };
 
 // 3 s of commands at 1 kHz (and an image every 25 ms when `images`); the
@@ -163,20 +164,25 @@ StallFigures run(int id, bool images, bool freeze) {
   f.images_written = img.written();
   f.images_dropped = img.dropped();
   f.published = static_cast<std::uint64_t>(published);
+  f.superseded = cmd.superseded();
   std::printf(
-      "stall: images %d freeze %d: commands %llu written, %llu dropped, %llu errors, %llu over 1 ms; "
+      "stall: images %d freeze %d: commands %llu written, %llu superseded, %llu dropped, %llu errors, %llu "
+      "over 1 ms; "
       "longest write %.0f us (%.0f us CPU), longest wait %.0f us; images %llu written, %llu dropped\n",
       images ? 1 : 0, freeze ? 1 : 0, static_cast<unsigned long long>(f.written),
-      static_cast<unsigned long long>(f.dropped), static_cast<unsigned long long>(f.write_errors),
-      static_cast<unsigned long long>(f.slow), f.max_write_us, f.max_write_cpu_us, f.max_queue_us,
-      static_cast<unsigned long long>(f.images_written), static_cast<unsigned long long>(f.images_dropped));
+      static_cast<unsigned long long>(f.superseded), static_cast<unsigned long long>(f.dropped),
+      static_cast<unsigned long long>(f.write_errors), static_cast<unsigned long long>(f.slow),
+      f.max_write_us, f.max_write_cpu_us, f.max_queue_us, static_cast<unsigned long long>(f.images_written),
+      static_cast<unsigned long long>(f.images_dropped));
   return f;
 }
 
 void expect_unstalled(const StallFigures& f) {
   EXPECT_EQ(f.dropped, 0U);
   EXPECT_EQ(f.write_errors, 0U);
-  EXPECT_EQ(f.written, f.published);
+  // Every command is written or, the writer having taken a newer one first,
+  // superseded (a 2.7 ms write at 1 kHz supersedes two: CI, load ~2).
+  EXPECT_EQ(f.written + f.superseded, f.published);
   // 64 values of ring at 1 kHz: a write call of 20 ms is far from a drop, and
   // far below the 100 ms a blocked reliable write may wait (max_blocking_time).
   EXPECT_LT(f.max_write_us, 20000.0);
