@@ -13,6 +13,7 @@
 /// world's RF synthesis below the product's stages in paced runs
 /// (session.world_rf_nice, session.cpp).
 
+#include <atomic>
 #include <condition_variable>
 #include <exception>
 #include <functional>
@@ -44,22 +45,24 @@ public:
     {
       const std::lock_guard lock(m_);
       pending_ = true;
-      busy_ = true;
+      busy_.store(true, std::memory_order_relaxed);
     }
     cv_.notify_all();
   }
   /// Blocks until idle; rethrows what the work threw.
   void wait() {
     std::unique_lock lock(m_);
-    cv_.wait(lock, [this] { return !busy_; });
+    cv_.wait(lock, [this] { return !busy_.load(std::memory_order_relaxed); });
     if (error_) {
       std::rethrow_exception(std::exchange(error_, nullptr));
     }
   }
-  [[nodiscard]] bool busy() {
-    const std::lock_guard lock(m_);
-    return busy_;
-  }
+  /// Lock-free: the real-time control thread polls it at frame boundaries.
+  /// Taking m_ there could wait on the worker, which may be a niced thread
+  /// preempted inside its critical section (no priority inheritance): a
+  /// SCHED_FIFO thread would then miss periods behind it. The results are
+  /// collected by wait(), whose mutex orders the accesses.
+  [[nodiscard]] bool busy() const noexcept { return busy_.load(std::memory_order_acquire); }
   /// The nice value the thread takes before its next work (owner thread).
   void set_nice(int nice) {
     const std::lock_guard lock(m_);
@@ -96,16 +99,17 @@ private:
       }
       lock.lock();
       error_ = err;
-      busy_ = false;
+      busy_.store(false, std::memory_order_release);
       cv_.notify_all();
     }
   }
   std::function<void()> work_;
   mutable std::mutex m_;
   std::condition_variable cv_;
-  bool pending_ = false, busy_ = false, quit_ = false;
-  std::optional<int> nice_wanted_; // under m_: a change not yet applied
-  int nice_error_ = 0;             // under m_
+  bool pending_ = false, quit_ = false; // under m_
+  std::atomic<bool> busy_{false};       // stored under m_, read by busy() without it
+  std::optional<int> nice_wanted_;      // under m_: a change not yet applied
+  int nice_error_ = 0;                  // under m_
   std::exception_ptr error_;
   std::thread thread_;
 };
