@@ -3,6 +3,7 @@
 #include <limits>
 #include <numbers>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -79,6 +80,99 @@ TEST(Metrics, NormalisedRmsErrorAndTheTruthsOwnContrast) {
   EXPECT_DOUBLE_EQ(c.truth_snre, same.truth_snre); // the truth's figures do not depend on the estimate
   EXPECT_DOUBLE_EQ(c.truth_cnr_db, same.truth_cnr_db);
   EXPECT_LT(c.cnr_db, c.truth_cnr_db); // the error adds variance to both regions
+}
+
+TEST(Metrics, AReleasePairScoresAsACompression) {
+  // The same field released (strain negated): its region figures are the
+  // compression's (a run averages both kinds of pair), its bias changes sign.
+  const io::FloatMap truth = gradient_truth();
+  io::FloatMap est = truth;
+  for (std::size_t k = 0; k < est.data.size(); ++k) {
+    est.data[k] += (k % 3 == 0 ? 0.0008f : -0.0002f);
+  }
+  io::FloatMap truth_r = truth, est_r = est;
+  for (std::size_t k = 0; k < est.data.size(); ++k) {
+    truth_r.data[k] = -truth.data[k];
+    est_r.data[k] = -est.data[k];
+  }
+  const TruthComparison c = compare_to_truth(est, truth, 2.0);
+  const TruthComparison r = compare_to_truth(est_r, truth_r, 2.0);
+  EXPECT_FALSE(c.release);
+  EXPECT_TRUE(r.release);
+  EXPECT_GT(c.snre, 0.0);
+  EXPECT_NEAR(r.snre, c.snre, 1e-9 * c.snre);
+  EXPECT_NEAR(r.cnr_db, c.cnr_db, 1e-9);
+  EXPECT_NEAR(r.truth_cnr_db, c.truth_cnr_db, 1e-9);
+  EXPECT_NEAR(r.strain_ratio, c.strain_ratio, 1e-9);
+  EXPECT_GT(c.strain_ratio, 2.0); // the soft background over the stiff block, not its inverse
+  EXPECT_EQ(r.target, c.target);
+  EXPECT_NEAR(r.bias, -c.bias, 1e-12);
+  EXPECT_NEAR(r.nrmse, c.nrmse, 1e-9);
+}
+
+TEST(Metrics, RegionsGivenPerTruthElement) {
+  // Two targets on a 24 x 60 grid, each with a shell beside it, background
+  // elsewhere with a depth gradient, a few elements excluded; the figures
+  // against the closed forms of each region's own mean and SD.
+  io::FloatMap truth(io::ProbeGeometry{}, 24, 60);
+  std::vector<std::int16_t> labels(truth.size(), kBackgroundLabel);
+  std::vector<std::uint8_t> in0(truth.size()), in1(truth.size()), sh0(truth.size()), sh1(truth.size()),
+      back(truth.size());
+  for (int u = 0; u < truth.lines; ++u) {
+    for (int v = 0; v < truth.samples; ++v) {
+      const auto k = static_cast<std::size_t>(u) * 60 + static_cast<std::size_t>(v);
+      truth.at(u, v) = static_cast<float>(0.006 + 0.006 * v / 60.0);
+      if (v >= 10 && v < 20 && u >= 10 && u < 14) {
+        labels[k] = 0;
+        truth.at(u, v) = 0.002f;
+      } else if (v >= 10 && v < 20 && (u < 6 || u >= 18)) {
+        labels[k] = shell_label(0);
+      } else if (v >= 40 && v < 50 && u >= 10 && u < 14) {
+        labels[k] = 1;
+        truth.at(u, v) = 0.004f;
+      } else if (v >= 40 && v < 50 && u >= 16 && u < 20) {
+        labels[k] = shell_label(1);
+      } else if (v == 30) {
+        labels[k] = kExcludedLabel;
+      }
+      in0[k] = labels[k] == 0;
+      in1[k] = labels[k] == 1;
+      sh0[k] = labels[k] == shell_label(0);
+      sh1[k] = labels[k] == shell_label(1);
+      back[k] = labels[k] == kBackgroundLabel || sh0[k] != 0 || sh1[k] != 0;
+    }
+  }
+  io::FloatMap est = truth;
+  for (std::size_t k = 0; k < est.data.size(); ++k) {
+    est.data[k] += static_cast<float>(0.0004 * std::sin(0.7 * static_cast<double>(k)));
+  }
+  const TruthComparison c = compare_to_truth(est, truth, labels);
+  const double cnr0 = cnr_db(region_stats(est.data, sh0), region_stats(est.data, in0));
+  const double cnr1 = cnr_db(region_stats(est.data, sh1), region_stats(est.data, in1));
+  EXPECT_EQ(c.targets, 2);
+  EXPECT_NEAR(c.cnr_db, 0.5 * (cnr0 + cnr1), 1e-9);
+  EXPECT_NEAR(c.snre, snre(region_stats(est.data, back)), 1e-9);
+  const double ratio0 = strain_ratio(region_stats(truth.data, sh0), region_stats(truth.data, in0));
+  const double ratio1 = strain_ratio(region_stats(truth.data, sh1), region_stats(truth.data, in1));
+  EXPECT_NEAR(c.truth_ratio, 0.5 * (ratio0 + ratio1), 1e-9);
+  EXPECT_EQ(c.target, 80u);
+  EXPECT_EQ(c.compared, truth.size()); // the error is over every point with a truth, labelled or not
+  // A target with no shell is not scored: the CNR is target 0's alone.
+  for (auto& l : labels) {
+    l = l == shell_label(1) ? kBackgroundLabel : l;
+  }
+  const TruthComparison one = compare_to_truth(est, truth, labels);
+  EXPECT_EQ(one.targets, 1);
+  EXPECT_NEAR(one.cnr_db, cnr0, 1e-9);
+  // Labels off the strain's grid are refused, naming both sizes.
+  labels.pop_back();
+  try {
+    (void)compare_to_truth(est, truth, labels);
+    FAIL() << "a short label array was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("1439 labels"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("24 x 60"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Metrics, SizeMismatchThrows) {

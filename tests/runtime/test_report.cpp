@@ -290,8 +290,8 @@ TEST(Report, MarkdownContainsTheNumbers) {
   EXPECT_TRUE(has("Maximum SD: 4.509 N at position 1")) << md; // sqrt(61/3)
   EXPECT_TRUE(has("0.21 N"));                                  // the paper's value
   EXPECT_TRUE(has("| 1 | 4 | 13.5 | 10.75 | 14.75 | 4 | 4.509 |")) << md;
-  EXPECT_TRUE(has("SNRe: 3.75"));
-  EXPECT_TRUE(has("CNRe: 17.25 dB"));
+  EXPECT_TRUE(has("SNRe over the background: 3.75"));
+  EXPECT_TRUE(has("at its depth: 17.25 dB"));
   EXPECT_TRUE(has("realtime factor 4 "));
   EXPECT_TRUE(has("T = 2 s: the period the paper uses"));
   EXPECT_TRUE(has("t=0.200 s palpation -> teleoperation (button_teleoperation)"));

@@ -4,8 +4,10 @@
 // 46 mm) where the property does not need the full 128 x 7680.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
+#include <cstddef>
 #include <random>
 #include <thread>
 #include <utility>
@@ -59,6 +61,14 @@ std::vector<double> envelope(std::span<const std::int16_t> line) {
     e[static_cast<std::size_t>(i)] = std::abs(a[static_cast<std::size_t>(i)]) / n;
   }
   return e;
+}
+
+/// The envelope's peak within `half_width` samples of `sample` (an echo's
+/// peak, within a pulse).
+double peak_near(const std::vector<double>& e, int sample, int half_width) {
+  const auto lo = static_cast<std::ptrdiff_t>(std::max(0, sample - half_width));
+  const auto hi = static_cast<std::ptrdiff_t>(std::min(static_cast<int>(e.size()) - 1, sample + half_width));
+  return *std::max_element(e.begin() + lo, e.begin() + hi + 1);
 }
 
 io::RfFrame synth(RfSimulator& sim, const Eigen::Isometry3d& ph_M_cp,
@@ -423,12 +433,7 @@ TEST(Rf, LateralProfileAcrossLinesIsTheBeamsGaussian) {
       sim.set_scatterers(one_scatterer(sc.probe, u0 + frac, depth));
       const io::RfFrame f = synth(sim, probe_at(0.0, 0.0));
       for (int k = u0 - 8; k <= u0 + 8; ++k) {
-        const auto e = envelope(f.line(k));
-        // The envelope's peak near the echo (within a pulse).
-        double got = 0.0;
-        for (int v = peak - 8; v <= peak + 8; ++v) {
-          got = std::max(got, e[static_cast<std::size_t>(v)]);
-        }
+        const double got = peak_near(envelope(f.line(k)), peak, 8);
         const double s_k = r * (frac - (k - u0)) * sc.probe.line_pitch_rad;
         const double expected = std::exp(-s_k * s_k / (2.0 * sig_l * sig_l));
         worst = std::max(worst, std::abs(got / ref - expected));
@@ -526,11 +531,7 @@ TEST(Rf, LinearArrayLateralProfileIsTheBeamsGaussianInMetres) {
       sim.set_scatterers(one_linear_scatterer(sc.probe, u0 + frac, depth));
       const io::RfFrame f = synth(sim, probe_at(0.0, 0.0));
       for (int k = u0 - 6; k <= u0 + 6; ++k) {
-        const auto e = envelope(f.line(k));
-        double got = 0.0;
-        for (int v = peak - 8; v <= peak + 8; ++v) {
-          got = std::max(got, e[static_cast<std::size_t>(v)]);
-        }
+        const double got = peak_near(envelope(f.line(k)), peak, 8);
         const double s_k = (frac - (k - u0)) * pitch; // metres from the line to the point
         const double expected = std::exp(-s_k * s_k / (2.0 * sig_l * sig_l));
         worst = std::max(worst, std::abs(got / ref - expected));

@@ -86,33 +86,77 @@ struct StrainFilterInputs {
 /// Upper bound on SNRe for a strain `strain` (Varghese & Ophir 1997).
 [[nodiscard]] double strain_filter_snre_bound(const StrainFilterInputs& in, double strain) noexcept;
 
+/// Labels of a scored map's elements (compare_to_truth with regions): which
+/// region of the truth each element belongs to.
+///
+/// - k >= 0: the interior of target k (an inclusion, away from its boundary
+///   by at least the estimator's kernel reach);
+/// - shell_label(k) <= -3: the background beside target k at its depth, its
+///   reference for target k's CNR and strain ratio, and background for the
+///   SNRe;
+/// - kBackgroundLabel: background elsewhere;
+/// - kExcludedLabel: not in any region (near a boundary, outside the truth).
+inline constexpr std::int16_t kBackgroundLabel = -1;
+inline constexpr std::int16_t kExcludedLabel = -2;
+[[nodiscard]] constexpr std::int16_t shell_label(int target) noexcept {
+  return static_cast<std::int16_t>(-3 - target);
+}
+/// The target a shell label belongs to, or -1 if `label` is no shell label.
+[[nodiscard]] constexpr int shell_target(std::int16_t label) noexcept {
+  return label <= -3 ? -3 - label : -1;
+}
+
 /// A strain map scored against a ground-truth strain map (CLI --truth, reports).
 ///
-/// The truth is sampled at each strain grid point (RF pixel position from the
-/// maps' offset/spacing) by nearest neighbour; points outside the truth grid
-/// are left out. Regions from the truth: target = truth below the middle of
-/// its range (the stiff inclusion), background = the others; a point enters a
-/// region only if the truth keeps its class within +-margin_samples axially
-/// and +-1 scan line (away from the edges the kernel blurs). With a uniform
-/// truth everything is background and the two-region figures are NaN.
+/// Every figure is taken on the strain grid's points that have a truth
+/// value. A release pair (the truth's mean over those points negative) is
+/// scored as a compression: its region figures (SNRe, CNR, ratios) are
+/// those of the negated maps, so compressions and releases average; bias
+/// and the errors stay as they are (the sign of the error is kept).
+///
+/// - SNRe: over the background (kBackgroundLabel and every shell);
+/// - CNR and strain ratio: per target, its interior against its own shell,
+///   averaged over the targets that have both (CNR in dB, as the mean of
+///   the targets' dB);
+/// - bias, RMSE, nRMSE: over every compared point.
 struct TruthComparison {
   double snre = 0.0;         ///< SNRe of the background region
-  double cnr_db = 0.0;       ///< CNR between background and target
+  double cnr_db = 0.0;       ///< CNR between each target and its background, mean over targets
   double bias = 0.0;         ///< over every compared point
   double rmse = 0.0;         ///< over every compared point
-  double strain_ratio = 0.0; ///< mean background / mean target
+  double strain_ratio = 0.0; ///< mean background / mean target, mean over targets
   double truth_ratio = 0.0;  ///< the same ratio of the truth itself
   /// RMS(estimate - truth) / RMS(truth) over every compared point: the
   /// error of a non-uniform field relative to the field (NaN if the truth is 0).
   double nrmse = 0.0;
   double truth_rms = 0.0;    ///< RMS(truth) over every compared point
   double truth_snre = 0.0;   ///< SNRe of the truth itself over the background region
-  double truth_cnr_db = 0.0; ///< CNR of the truth itself between the two regions
+  double truth_cnr_db = 0.0; ///< CNR of the truth itself, as cnr_db
+  bool release = false;      ///< scored as the negated maps (a release pair)
   std::size_t compared = 0, background = 0, target = 0;
+  int targets = 0; ///< targets with an interior and a shell, the CNR's count
 };
 
+/// Scores `strain` against `truth` sampled at each strain grid point (RF
+/// pixel position from the maps' offset/spacing, nearest neighbour; points
+/// outside the truth grid are left out), with the regions taken from the
+/// truth's values: target 0 = truth below the middle of its range (the
+/// stiff inclusion, after the release orientation above), its shell = the
+/// others; a point enters a region only if the truth keeps its class within
+/// +-margin_samples axially and +-1 scan line (away from the edges the
+/// kernel blurs). With a uniform truth everything is background and the
+/// two-region figures are NaN. For a truth file with no region geometry
+/// (`palpa elasto --truth`).
 /// Throws std::invalid_argument if no strain grid point falls on the truth grid.
 [[nodiscard]] TruthComparison compare_to_truth(const io::FloatMap& strain, const io::FloatMap& truth,
                                                double margin_samples);
+
+/// The same with the truth on the strain's own grid and the regions given
+/// per element (`regions[k]` labels `strain.data[k]`, labels above; e.g.
+/// sim::imaged_regions, from the phantom's inclusions). Throws
+/// std::invalid_argument if the sizes differ or no element has both a truth
+/// and a valid estimate.
+[[nodiscard]] TruthComparison compare_to_truth(const io::FloatMap& strain, const io::FloatMap& truth,
+                                               std::span<const std::int16_t> regions);
 
 } // namespace palpa::elasto

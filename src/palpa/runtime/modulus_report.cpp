@@ -38,15 +38,6 @@ std::vector<double> interior_medians(const Maps& maps, Mode phase, std::size_t k
   return in;
 }
 
-/// Element (i, j) of a map on the convex probe's RF grid, in the probe
-/// contact frame (the centre of curvature at (0, −R, 0)), m.
-Eigen::Vector3d pixel_in_probe_frame(const sim::ProbeParams& probe, const io::FloatMap& grid, int i, int j) {
-  const double dr_m = probe.sound_speed_m_per_s / (2.0 * probe.sampling_frequency_hz);
-  const double th = (grid.offset[0] + i * grid.spacing[0] - 0.5 * (probe.lines - 1)) * probe.line_pitch_rad;
-  const double rr = probe.radius_m + (grid.offset[1] + j * grid.spacing[1]) * dr_m;
-  return {rr * std::sin(th), rr * std::cos(th) - probe.radius_m, 0.0};
-}
-
 std::string kpa(double pa) {
   return std::isfinite(pa) ? fmt::format("{:.1f}", pa * 1e-3) : "n/a";
 }
@@ -58,7 +49,7 @@ void true_modulus_map(const sim::Phantom& phantom, const sim::ProbeParams& probe
   region.assign(truth.data.size(), -2);
   for (int i = 0; i < truth.lines; ++i) {
     for (int j = 0; j < truth.samples; ++j) {
-      const Eigen::Vector3d p_ph = ph_M_cp * pixel_in_probe_frame(probe, truth, i, j);
+      const Eigen::Vector3d p_ph = ph_M_cp * sim::map_pixel(probe, truth, i, j).p_cp;
       const std::size_t k =
           static_cast<std::size_t>(i) * static_cast<std::size_t>(truth.samples) + static_cast<std::size_t>(j);
       if (phantom.inside(p_ph)) {
@@ -77,30 +68,13 @@ void inclusion_interiors(const sim::Phantom& phantom, const sim::ProbeParams& pr
   if (!f.solution || f.solution->empty() || phantom.inclusions.empty()) {
     return;
   }
-  const sim::ContactSolution& s = *f.solution;
-  Eigen::VectorXd u(s.mesh.dofs());
-  s.displacement(f.indentation_m, u);
-  const Eigen::Isometry3d pl_M_cp = s.section.ph_M_pl.inverse() * f.ph_M_cp;
-  for (int i = 0; i < grid.lines; ++i) {
-    for (int j = 0; j < grid.samples; ++j) {
-      // The pixel in the section frame (spatial: the tissue as deformed),
-      // traced back to its material point X + u(X) = x.
-      const Eigen::Vector3d p_pl = pl_M_cp * pixel_in_probe_frame(probe, grid, i, j);
-      if (p_pl.y() < 0.0 || p_pl.y() > s.mesh.depth_m || p_pl.x() < s.mesh.x0_m ||
-          p_pl.x() > s.mesh.x0_m + s.mesh.width_m) {
-        continue;
-      }
-      const Eigen::Vector2d x_ref = mechanics::material_point(s.mesh, u, p_pl.x(), p_pl.y()).x_ref;
-      const Eigen::Vector3d x_ph = s.section.ph_M_pl * Eigen::Vector3d(x_ref.x(), x_ref.y(), p_pl.z());
-      for (std::size_t k = 0; k < phantom.inclusions.size(); ++k) {
-        if (phantom.inclusions[k].in_interior(x_ph)) {
-          interior[static_cast<std::size_t>(i) * static_cast<std::size_t>(grid.samples) +
-                   static_cast<std::size_t>(j)] = static_cast<int>(k);
-          break;
-        }
-      }
-    }
-  }
+  // The scoring regions with no margin: label k >= 0 is inclusion k's
+  // interior, the tissue the pixel images traced back to its material point.
+  sim::StrainWorkspace ws(f.solution->mesh.dofs());
+  std::vector<std::int16_t> labels(grid.data.size());
+  sim::imaged_regions(phantom, *f.solution, probe, f.ph_M_cp, f.indentation_m, 0.0, grid, ws, labels);
+  std::transform(labels.begin(), labels.end(), interior.begin(),
+                 [](std::int16_t l) { return l >= 0 ? static_cast<int>(l) : -1; });
 }
 
 ModulusSnapshots::ModulusSnapshots(std::filesystem::path run_dir, const SessionConfig& cfg,

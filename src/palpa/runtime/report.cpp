@@ -594,11 +594,16 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
 
   line("## Elastogram quality");
   line("");
-  line(fmt::format("Against the simulator's true strain over {} scored frames ({} RF frames in all):",
+  line(fmt::format("Against the simulator's true strain as the RF images it, over {} scored frames ({} RF "
+                   "frames in all; release pairs scored as compressions):",
                    d.elasto_frames_scored, d.rf_frames));
   line("");
-  line(fmt::format("- SNRe: {} (the true strain's own: {})", md(d.snre), md(d.truth_snre)));
-  line(fmt::format("- CNRe: {} dB (the true strain's own: {} dB)", md(d.cnr_db), md(d.truth_cnr_db)));
+  line(fmt::format("- SNRe over the background: {} (the true strain's own: {})", md(d.snre),
+                   md(d.truth_snre)));
+  line(fmt::format(
+      "- CNRe, each inclusion against the tissue beside it at its depth: {} dB (the true strain's "
+      "own: {} dB)",
+      md(d.cnr_db), md(d.truth_cnr_db)));
   line(fmt::format("- strain bias: {}, strain RMSE: {}", md(d.strain_bias), md(d.strain_rmse)));
   line(fmt::format("- normalised RMS error, RMS(estimate - truth) / RMS(truth) over every scored point: {}",
                    md(d.strain_nrmse)));

@@ -409,9 +409,10 @@ void SimWorld::rf_start(double frame_clock_s) {
 TruthScorer::TruthScorer(const SessionConfig& cfg, const io::RfFrame& frame_template,
                          const io::FloatMap& strain_template, const sim::ContactSolution& start)
     : cfg_(cfg), ring_(static_cast<std::size_t>(cfg.product.elasto.sequence.history_frames) + 4),
-      ws_(start.mesh.dofs()), truth_(strain_template),
-      margin_(elasto::kernel_half_span_samples(elasto::Grid::make(
-          cfg.product.elasto.estimator, frame_template.geometry, frame_template.samples))) {}
+      ws_(start.mesh.dofs()), truth_(strain_template), regions_(strain_template.data.size()),
+      margin_m_(elasto::kernel_half_span_samples(elasto::Grid::make(
+                    cfg.product.elasto.estimator, frame_template.geometry, frame_template.samples)) *
+                frame_template.geometry.axial_resolution_m) {}
 
 void TruthScorer::on_frame(const ImagingFrame& f) {
   if (!f.published) {
@@ -426,11 +427,16 @@ void TruthScorer::on_frame(const ImagingFrame& f) {
   if (!same_section || (f.push_index % static_cast<std::uint64_t>(cfg_.score_every_frames)) != 0) {
     return;
   }
-  // Truth of the chosen pair on the pre frame's geometry (the estimate's grid).
-  sim::axial_strain_map(*pre.solution, cfg_.world.scenario.probe, pre.ph_M_cp, pre.indentation_m,
-                        post.indentation_m, ws_, truth_);
+  // Truth of the chosen pair as the pre frame images it (the estimate's
+  // grid), and its regions: each inclusion's interior against the
+  // background beside it at its depth.
+  const sim::ProbeParams& probe = cfg_.world.scenario.probe;
+  sim::imaged_strain_map(*pre.solution, probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m, ws_,
+                         truth_);
+  sim::imaged_regions(cfg_.world.scenario.phantom, *pre.solution, probe, pre.ph_M_cp, pre.indentation_m,
+                      margin_m_, truth_, ws_, regions_);
   try {
-    const auto c = elasto::compare_to_truth(f.strain, truth_, margin_);
+    const auto c = elasto::compare_to_truth(f.strain, truth_, regions_);
     if (std::isfinite(c.snre)) {
       snre_sum += c.snre;
       bias_sum += c.bias;

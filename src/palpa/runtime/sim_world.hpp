@@ -233,7 +233,8 @@ private:
   std::vector<FrameTruth> ring_;
   sim::StrainWorkspace ws_;
   io::FloatMap truth_;
-  double margin_;
+  std::vector<std::int16_t> regions_; ///< elasto/metrics.hpp labels of truth_'s elements
+  double margin_m_;                   ///< the estimator kernel's axial reach
 };
 
 } // namespace palpa::runtime

@@ -3,7 +3,7 @@
 palpa_add_library(sim
   SOURCES simulated_robot.cpp simulated_haptic.cpp simulated_force_sensor.cpp
           phantom.cpp scenario.cpp contact.cpp rf.cpp scanner.cpp
-  DEPS palpa::util palpa::mechanics palpa::hw palpa::kinematics palpa::geometry palpa::io Eigen3::Eigen yaml-cpp fmt::fmt)
+  DEPS palpa::util palpa::mechanics palpa::elasto palpa::hw palpa::kinematics palpa::geometry palpa::io Eigen3::Eigen yaml-cpp fmt::fmt)
 # The per-scatterer loop of rf.cpp vectorises only without errno on sqrt and
 # without FP-trap semantics on float->int conversions (no traps are enabled).
 set_source_files_properties(rf.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")

@@ -8,6 +8,8 @@
 
 #include <fmt/format.h>
 
+#include "palpa/elasto/metrics.hpp"
+
 namespace palpa::sim {
 
 CrossSection section_for(const Phantom& phantom, const Eigen::Isometry3d& ph_M_cp) {
@@ -120,6 +122,19 @@ void solve_contact(const Phantom& phantom, const ProbeParams& probe, const FemPa
   solver.solve(phantom, ph_M_cp, out);
 }
 
+MapPixel map_pixel(const ProbeParams& probe, const io::FloatMap& grid, int i, int j) noexcept {
+  const double dr_m = probe.sound_speed_m_per_s / (2.0 * probe.sampling_frequency_hz);
+  const double u_line = grid.offset[0] + i * grid.spacing[0] - 0.5 * (probe.lines - 1);
+  const double range_m = (grid.offset[1] + j * grid.spacing[1]) * dr_m;
+  if (!probe.convex) {
+    return {Eigen::Vector3d(u_line * probe.line_pitch_m, range_m, 0.0), Eigen::Vector3d::UnitY()};
+  }
+  const double th = u_line * probe.line_pitch_rad;
+  const double rr = probe.radius_m + range_m;
+  return {Eigen::Vector3d(rr * std::sin(th), rr * std::cos(th) - probe.radius_m, 0.0),
+          Eigen::Vector3d(std::sin(th), std::cos(th), 0.0)};
+}
+
 namespace {
 
 // Where a map pixel samples the tissue (axial_strain_map, imaged_strain_map).
@@ -136,24 +151,12 @@ void strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen:
   s.displacement(d2_m, ws.u2);
   ws.u2 -= ws.u1; // increment between the frames
   const Eigen::Isometry3d pl_M_cp = s.section.ph_M_pl.inverse() * ph_M_cp;
-  const double dr_m = probe.sound_speed_m_per_s / (2.0 * probe.sampling_frequency_hz);
-  const double mid = 0.5 * (probe.lines - 1);
   for (int i = 0; i < out.lines; ++i) {
-    const double u_line = out.offset[0] + i * out.spacing[0];
-    // Scan-line direction: radial at angle θ (convex), the probe's y (linear).
-    const double th = probe.convex ? (u_line - mid) * probe.line_pitch_rad : 0.0;
-    const double x_line = probe.convex ? 0.0 : (u_line - mid) * probe.line_pitch_m;
-    const Eigen::Vector3d n_pl = pl_M_cp.linear() * Eigen::Vector3d(std::sin(th), std::cos(th), 0.0);
-    const Eigen::Vector2d n(n_pl.x(), n_pl.y());
     for (int j = 0; j < out.samples; ++j) {
-      const double range_m = (out.offset[1] + j * out.spacing[1]) * dr_m;
-      const double rr = probe.radius_m + range_m;
-      // Sample point on the line, cp frame: centre of curvature at (0, -R, 0)
-      // (convex), on the face at x_line (linear).
-      const Eigen::Vector3d p_cp =
-          probe.convex ? Eigen::Vector3d(rr * std::sin(th), rr * std::cos(th) - probe.radius_m, 0.0)
-                       : Eigen::Vector3d(x_line, range_m, 0.0);
-      const Eigen::Vector3d p_pl = pl_M_cp * p_cp;
+      const MapPixel px = map_pixel(probe, out, i, j);
+      const Eigen::Vector3d p_pl = pl_M_cp * px.p_cp;
+      const Eigen::Vector3d n_pl = pl_M_cp.linear() * px.n_cp;
+      const Eigen::Vector2d n(n_pl.x(), n_pl.y());
       // The material point the pixel samples: the pixel's own position in the
       // undeformed section, or the tissue the pre frame images there.
       mechanics::MaterialPoint mp;
@@ -192,6 +195,48 @@ void axial_strain_map(const ContactSolution& s, const ProbeParams& probe, const 
 void imaged_strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen::Isometry3d& ph_M_cp,
                        double d1_m, double d2_m, StrainWorkspace& ws, io::FloatMap& out) noexcept {
   strain_map<StrainPoints::imaged>(s, probe, ph_M_cp, d1_m, d2_m, ws, out);
+}
+
+void imaged_regions(const Phantom& phantom, const ContactSolution& s, const ProbeParams& probe,
+                    const Eigen::Isometry3d& ph_M_cp, double d1_m, double margin_m, const io::FloatMap& grid,
+                    StrainWorkspace& ws, std::span<std::int16_t> out) noexcept {
+  std::fill(out.begin(), out.end(), elasto::kExcludedLabel);
+  if (s.empty() || ws.u1.size() != s.mesh.dofs() || out.size() != grid.data.size()) {
+    return;
+  }
+  s.displacement(d1_m, ws.u1);
+  const Eigen::Isometry3d pl_M_cp = s.section.ph_M_pl.inverse() * ph_M_cp;
+  for (int i = 0; i < grid.lines; ++i) {
+    for (int j = 0; j < grid.samples; ++j) {
+      const Eigen::Vector3d p_pl = pl_M_cp * map_pixel(probe, grid, i, j).p_cp;
+      const Eigen::Vector2d x = mechanics::material_point(s.mesh, ws.u1, p_pl.x(), p_pl.y()).x_ref;
+      if (x.y() < 0.0 || x.y() > s.mesh.depth_m || x.x() < s.mesh.x0_m ||
+          x.x() > s.mesh.x0_m + s.mesh.width_m) {
+        continue;
+      }
+      const Eigen::Vector3d x_ph = s.section.ph_M_pl * Eigen::Vector3d(x.x(), x.y(), p_pl.z());
+      std::int16_t label = elasto::kBackgroundLabel;
+      double nearest_shell = std::numeric_limits<double>::infinity();
+      bool near_a_surface = false;
+      for (std::size_t k = 0; k < phantom.inclusions.size() && !near_a_surface; ++k) {
+        const Inclusion& inc = phantom.inclusions[k];
+        const double a = inc.semi_axes_m.minCoeff();
+        const double d = ((x_ph - inc.center_ph_m).cwiseQuotient(inc.semi_axes_m).norm() - 1.0) * a;
+        if (std::abs(d) < margin_m) {
+          near_a_surface = true;
+        } else if (d < 0.0) {
+          label = inc.in_interior(x_ph) ? static_cast<std::int16_t>(k) : elasto::kExcludedLabel;
+          nearest_shell = -1.0; // inside: no shell
+        } else if (d <= margin_m + a && d < nearest_shell &&
+                   std::abs(x_ph.y() - inc.center_ph_m.y()) <= inc.semi_axes_m.y()) {
+          label = elasto::shell_label(static_cast<int>(k));
+          nearest_shell = d;
+        }
+      }
+      out[static_cast<std::size_t>(i) * static_cast<std::size_t>(grid.samples) +
+          static_cast<std::size_t>(j)] = near_a_surface ? elasto::kExcludedLabel : label;
+    }
+  }
 }
 
 } // namespace palpa::sim

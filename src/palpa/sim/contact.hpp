@@ -15,6 +15,7 @@
 /// mechanics/contact.hpp's.
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include <Eigen/Core>
@@ -103,6 +104,18 @@ struct StrainWorkspace {
   Eigen::VectorXd u2;
 };
 
+/// Where element (i, j) of a map on the RF grid (`grid`'s offset/spacing in
+/// RF pixels) samples the tissue, in the probe contact frame `cp`: the
+/// point on its scan line (convex: centre of curvature at (0, -R, 0); linear:
+/// on the face at the line's lateral position) and the line's direction
+/// (radial for the convex probe, the probe's y for a linear one). The one
+/// pixel geometry of the truth maps (below) and the run's modulus report.
+struct MapPixel {
+  Eigen::Vector3d p_cp = Eigen::Vector3d::Zero();  ///< m
+  Eigen::Vector3d n_cp = Eigen::Vector3d::UnitY(); ///< unit
+};
+[[nodiscard]] MapPixel map_pixel(const ProbeParams& probe, const io::FloatMap& grid, int i, int j) noexcept;
+
 /// Ground-truth axial strain between two frames: the small strain of the
 /// displacement increment u(d2) - u(d1) projected on each scan line's
 /// direction n (radial for the convex probe, the probe's y for a linear one), ε_axial = nᵀ ε n, at the
@@ -125,5 +138,29 @@ void axial_strain_map(const ContactSolution& s, const ProbeParams& probe, const 
 /// the phantom. Real-time safe (no allocation).
 void imaged_strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen::Isometry3d& ph_M_cp,
                        double d1_m, double d2_m, StrainWorkspace& ws, io::FloatMap& out) noexcept;
+
+/// The scoring regions (elasto/metrics.hpp labels) of a map on the pre
+/// frame's grid with the probe at `ph_M_cp` and indented by `d1_m`: each
+/// element traced back to its material point X as imaged_strain_map traces
+/// it, then, with a_k inclusion k's smallest semi-axis and its distance to
+/// X taken as (|q| - 1) a_k, q = (X - c_k) / semi-axes (exact for a sphere;
+/// for an ellipsoid no more than the true distance, outside and inside):
+///
+/// - excluded: outside the section's mesh, or within `margin_m` of an
+///   inclusion's surface (the reach of the estimator's kernel), or inside an
+///   inclusion but not in its interior (Inclusion::in_interior);
+/// - k: in inclusion k's interior (the last inclusion containing X wins, as
+///   Phantom::region);
+/// - shell_label(k): outside every inclusion by `margin_m` or more, no
+///   further than margin_m + a_k from inclusion k, and at its depth
+///   (|X_y - c_y| within its semi-axis in y): the background beside it;
+///   the nearest inclusion's shell where two reach;
+/// - kBackgroundLabel: every other point of the phantom.
+///
+/// `out.size()` must be the grid's element count (otherwise every element is
+/// excluded). Real-time safe (no allocation).
+void imaged_regions(const Phantom& phantom, const ContactSolution& s, const ProbeParams& probe,
+                    const Eigen::Isometry3d& ph_M_cp, double d1_m, double margin_m, const io::FloatMap& grid,
+                    StrainWorkspace& ws, std::span<std::int16_t> out) noexcept;
 
 } // namespace palpa::sim
