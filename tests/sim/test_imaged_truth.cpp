@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -188,6 +189,13 @@ TEST(ImagedTruth, TheScoredRegionsMoveWithTheTissue) {
   io::FloatMap truth = p.strain;
   imaged_strain_map(s, p.sc.probe, probe_at(kPre), kPre, kPost, ws, truth);
   const elasto::TruthComparison c = elasto::compare_to_truth(p.strain, truth, labels);
+  // The scorer's one trace gives both, the same to the bit.
+  io::FloatMap truth_once = p.strain;
+  std::vector<std::int16_t> labels_once(labels.size());
+  imaged_truth(p.sc.phantom, s, p.sc.probe, probe_at(kPre), kPre, kPost, margin_m, ws, truth_once,
+               labels_once);
+  EXPECT_EQ(labels_once, labels);
+  EXPECT_EQ(0, std::memcmp(truth_once.data.data(), truth.data.data(), truth.data.size() * sizeof(float)));
   std::printf("on the regions: CNR %.2f dB (truth's own %.2f), strain ratio %.3f (truth's own %.3f), SNRe "
               "%.2f (truth's own %.2f)\n",
               c.cnr_db, c.truth_cnr_db, c.strain_ratio, c.truth_ratio, c.snre, c.truth_snre);

@@ -431,10 +431,8 @@ void TruthScorer::on_frame(const ImagingFrame& f) {
   // grid), and its regions: each inclusion's interior against the
   // background beside it at its depth.
   const sim::ProbeParams& probe = cfg_.world.scenario.probe;
-  sim::imaged_strain_map(*pre.solution, probe, pre.ph_M_cp, pre.indentation_m, post.indentation_m, ws_,
-                         truth_);
-  sim::imaged_regions(cfg_.world.scenario.phantom, *pre.solution, probe, pre.ph_M_cp, pre.indentation_m,
-                      margin_m_, truth_, ws_, regions_);
+  sim::imaged_truth(cfg_.world.scenario.phantom, *pre.solution, probe, pre.ph_M_cp, pre.indentation_m,
+                    post.indentation_m, margin_m_, ws_, truth_, regions_);
   try {
     const auto c = elasto::compare_to_truth(f.strain, truth_, regions_);
     if (std::isfinite(c.snre)) {

@@ -140,23 +140,62 @@ namespace {
 // Where a map pixel samples the tissue (axial_strain_map, imaged_strain_map).
 enum class StrainPoints : std::uint8_t { material, imaged };
 
+/// The scoring label of material point `x_ph` (imaged_regions' rules).
+std::int16_t region_label(const Phantom& phantom, const Eigen::Vector3d& x_ph, double margin_m) noexcept {
+  std::int16_t label = elasto::kBackgroundLabel;
+  double nearest_shell = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < phantom.inclusions.size(); ++k) {
+    const Inclusion& inc = phantom.inclusions[k];
+    const double a = inc.semi_axes_m.minCoeff();
+    const double d = ((x_ph - inc.center_ph_m).cwiseQuotient(inc.semi_axes_m).norm() - 1.0) * a;
+    if (std::abs(d) < margin_m) {
+      return elasto::kExcludedLabel; // the band the kernel blurs
+    }
+    if (d < 0.0) {
+      label = inc.in_interior(x_ph) ? static_cast<std::int16_t>(k) : elasto::kExcludedLabel;
+      nearest_shell = -1.0; // inside an inclusion: in no shell
+    } else if (d <= margin_m + a && d < nearest_shell &&
+               std::abs(x_ph.y() - inc.center_ph_m.y()) <= inc.semi_axes_m.y()) {
+      label = elasto::shell_label(static_cast<int>(k));
+      nearest_shell = d;
+    }
+  }
+  return label;
+}
+
+/// What a trace of the map's pixels writes: the strain of the increment
+/// from d1 to d2 and/or the scoring labels (either may be absent).
+struct TraceOutputs {
+  io::FloatMap* strain = nullptr;
+  double d2_m = 0.0;
+  const Phantom* phantom = nullptr;
+  double margin_m = 0.0;
+  std::span<std::int16_t> labels;
+};
+
 template <StrainPoints Points>
-void strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen::Isometry3d& ph_M_cp,
-                double d1_m, double d2_m, StrainWorkspace& ws, io::FloatMap& out) noexcept {
-  if (s.empty() || ws.u1.size() != s.mesh.dofs() || ws.u2.size() != s.mesh.dofs()) {
-    std::fill(out.data.begin(), out.data.end(), std::numeric_limits<float>::quiet_NaN());
+void trace_map(const ContactSolution& s, const ProbeParams& probe, const Eigen::Isometry3d& ph_M_cp,
+               double d1_m, const io::FloatMap& grid, StrainWorkspace& ws, const TraceOutputs& out) noexcept {
+  constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+  if (out.strain != nullptr) {
+    std::fill(out.strain->data.begin(), out.strain->data.end(), kNaNf);
+  }
+  std::fill(out.labels.begin(), out.labels.end(), elasto::kExcludedLabel);
+  const bool labelled = out.phantom != nullptr && out.labels.size() == grid.data.size();
+  if (s.empty() || ws.u1.size() != s.mesh.dofs() || ws.u2.size() != s.mesh.dofs() ||
+      (out.strain == nullptr && !labelled)) {
     return;
   }
   s.displacement(d1_m, ws.u1);
-  s.displacement(d2_m, ws.u2);
-  ws.u2 -= ws.u1; // increment between the frames
+  if (out.strain != nullptr) {
+    s.displacement(out.d2_m, ws.u2);
+    ws.u2 -= ws.u1; // increment between the frames
+  }
   const Eigen::Isometry3d pl_M_cp = s.section.ph_M_pl.inverse() * ph_M_cp;
-  for (int i = 0; i < out.lines; ++i) {
-    for (int j = 0; j < out.samples; ++j) {
-      const MapPixel px = map_pixel(probe, out, i, j);
+  for (int i = 0; i < grid.lines; ++i) {
+    for (int j = 0; j < grid.samples; ++j) {
+      const MapPixel px = map_pixel(probe, grid, i, j);
       const Eigen::Vector3d p_pl = pl_M_cp * px.p_cp;
-      const Eigen::Vector3d n_pl = pl_M_cp.linear() * px.n_cp;
-      const Eigen::Vector2d n(n_pl.x(), n_pl.y());
       // The material point the pixel samples: the pixel's own position in the
       // undeformed section, or the tissue the pre frame images there.
       mechanics::MaterialPoint mp;
@@ -165,22 +204,32 @@ void strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen:
         mp = mechanics::material_point(s.mesh, ws.u1, p_pl.x(), p_pl.y());
       }
       const Eigen::Vector2d& x = mp.x_ref;
-      float v = std::numeric_limits<float>::quiet_NaN();
-      if (x.y() >= 0.0 && x.y() <= s.mesh.depth_m && x.x() >= s.mesh.x0_m &&
-          x.x() <= s.mesh.x0_m + s.mesh.width_m) {
-        if constexpr (Points == StrainPoints::imaged) {
-          // Per current length: ∇ₓδu = ∇_X δu F⁻¹, ε_axial = −nᵀ ∇ₓδu n.
-          const Eigen::Matrix2d l =
-              mechanics::displacement_gradient_at(s.mesh, ws.u2, x.x(), x.y()) * mp.f_inv;
-          v = static_cast<float>(-n.dot(l * n));
-        } else {
-          const Eigen::Vector3d e = mechanics::strain_at(s.mesh, ws.u2, x.x(), x.y());
-          // ε_axial = nᵀ ε n = nx² εxx + ny² εyy + nx ny γxy, reported with
-          // elastography's sign (compression positive): −nᵀ ε n.
-          v = static_cast<float>(-(n.x() * n.x() * e[0] + n.y() * n.y() * e[1] + n.x() * n.y() * e[2]));
-        }
+      if (x.y() < 0.0 || x.y() > s.mesh.depth_m || x.x() < s.mesh.x0_m ||
+          x.x() > s.mesh.x0_m + s.mesh.width_m) {
+        continue; // outside the phantom: NaN, excluded
       }
-      out.at(i, j) = v;
+      const std::size_t k =
+          static_cast<std::size_t>(i) * static_cast<std::size_t>(grid.samples) + static_cast<std::size_t>(j);
+      if (labelled) {
+        out.labels[k] = region_label(
+            *out.phantom, s.section.ph_M_pl * Eigen::Vector3d(x.x(), x.y(), p_pl.z()), out.margin_m);
+      }
+      if (out.strain == nullptr) {
+        continue;
+      }
+      const Eigen::Vector3d n_pl = pl_M_cp.linear() * px.n_cp;
+      const Eigen::Vector2d n(n_pl.x(), n_pl.y());
+      if constexpr (Points == StrainPoints::imaged) {
+        // Per current length: ∇ₓδu = ∇_X δu F⁻¹, ε_axial = −nᵀ ∇ₓδu n.
+        const Eigen::Matrix2d l = mechanics::displacement_gradient_at(s.mesh, ws.u2, x.x(), x.y()) * mp.f_inv;
+        out.strain->data[k] = static_cast<float>(-n.dot(l * n));
+      } else {
+        const Eigen::Vector3d e = mechanics::strain_at(s.mesh, ws.u2, x.x(), x.y());
+        // ε_axial = nᵀ ε n = nx² εxx + ny² εyy + nx ny γxy, reported with
+        // elastography's sign (compression positive): −nᵀ ε n.
+        out.strain->data[k] =
+            static_cast<float>(-(n.x() * n.x() * e[0] + n.y() * n.y() * e[1] + n.x() * n.y() * e[2]));
+      }
     }
   }
 }
@@ -189,54 +238,29 @@ void strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen:
 
 void axial_strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen::Isometry3d& ph_M_cp,
                       double d1_m, double d2_m, StrainWorkspace& ws, io::FloatMap& out) noexcept {
-  strain_map<StrainPoints::material>(s, probe, ph_M_cp, d1_m, d2_m, ws, out);
+  trace_map<StrainPoints::material>(
+      s, probe, ph_M_cp, d1_m, out, ws,
+      {.strain = &out, .d2_m = d2_m, .phantom = nullptr, .margin_m = 0.0, .labels = {}});
 }
 
 void imaged_strain_map(const ContactSolution& s, const ProbeParams& probe, const Eigen::Isometry3d& ph_M_cp,
                        double d1_m, double d2_m, StrainWorkspace& ws, io::FloatMap& out) noexcept {
-  strain_map<StrainPoints::imaged>(s, probe, ph_M_cp, d1_m, d2_m, ws, out);
+  trace_map<StrainPoints::imaged>(
+      s, probe, ph_M_cp, d1_m, out, ws,
+      {.strain = &out, .d2_m = d2_m, .phantom = nullptr, .margin_m = 0.0, .labels = {}});
 }
 
 void imaged_regions(const Phantom& phantom, const ContactSolution& s, const ProbeParams& probe,
                     const Eigen::Isometry3d& ph_M_cp, double d1_m, double margin_m, const io::FloatMap& grid,
                     StrainWorkspace& ws, std::span<std::int16_t> out) noexcept {
-  std::fill(out.begin(), out.end(), elasto::kExcludedLabel);
-  if (s.empty() || ws.u1.size() != s.mesh.dofs() || out.size() != grid.data.size()) {
-    return;
-  }
-  s.displacement(d1_m, ws.u1);
-  const Eigen::Isometry3d pl_M_cp = s.section.ph_M_pl.inverse() * ph_M_cp;
-  for (int i = 0; i < grid.lines; ++i) {
-    for (int j = 0; j < grid.samples; ++j) {
-      const Eigen::Vector3d p_pl = pl_M_cp * map_pixel(probe, grid, i, j).p_cp;
-      const Eigen::Vector2d x = mechanics::material_point(s.mesh, ws.u1, p_pl.x(), p_pl.y()).x_ref;
-      if (x.y() < 0.0 || x.y() > s.mesh.depth_m || x.x() < s.mesh.x0_m ||
-          x.x() > s.mesh.x0_m + s.mesh.width_m) {
-        continue;
-      }
-      const Eigen::Vector3d x_ph = s.section.ph_M_pl * Eigen::Vector3d(x.x(), x.y(), p_pl.z());
-      std::int16_t label = elasto::kBackgroundLabel;
-      double nearest_shell = std::numeric_limits<double>::infinity();
-      bool near_a_surface = false;
-      for (std::size_t k = 0; k < phantom.inclusions.size() && !near_a_surface; ++k) {
-        const Inclusion& inc = phantom.inclusions[k];
-        const double a = inc.semi_axes_m.minCoeff();
-        const double d = ((x_ph - inc.center_ph_m).cwiseQuotient(inc.semi_axes_m).norm() - 1.0) * a;
-        if (std::abs(d) < margin_m) {
-          near_a_surface = true;
-        } else if (d < 0.0) {
-          label = inc.in_interior(x_ph) ? static_cast<std::int16_t>(k) : elasto::kExcludedLabel;
-          nearest_shell = -1.0; // inside: no shell
-        } else if (d <= margin_m + a && d < nearest_shell &&
-                   std::abs(x_ph.y() - inc.center_ph_m.y()) <= inc.semi_axes_m.y()) {
-          label = elasto::shell_label(static_cast<int>(k));
-          nearest_shell = d;
-        }
-      }
-      out[static_cast<std::size_t>(i) * static_cast<std::size_t>(grid.samples) +
-          static_cast<std::size_t>(j)] = near_a_surface ? elasto::kExcludedLabel : label;
-    }
-  }
+  trace_map<StrainPoints::imaged>(s, probe, ph_M_cp, d1_m, grid, ws, {nullptr, 0.0, &phantom, margin_m, out});
+}
+
+void imaged_truth(const Phantom& phantom, const ContactSolution& s, const ProbeParams& probe,
+                  const Eigen::Isometry3d& ph_M_cp, double d1_m, double d2_m, double margin_m,
+                  StrainWorkspace& ws, io::FloatMap& strain, std::span<std::int16_t> regions) noexcept {
+  trace_map<StrainPoints::imaged>(s, probe, ph_M_cp, d1_m, strain, ws,
+                                  {&strain, d2_m, &phantom, margin_m, regions});
 }
 
 } // namespace palpa::sim

@@ -163,4 +163,10 @@ void imaged_regions(const Phantom& phantom, const ContactSolution& s, const Prob
                     const Eigen::Isometry3d& ph_M_cp, double d1_m, double margin_m, const io::FloatMap& grid,
                     StrainWorkspace& ws, std::span<std::int16_t> out) noexcept;
 
+/// imaged_strain_map and imaged_regions of one pair in one trace of the
+/// pixels (a run's scorer: the material points are the costly part).
+void imaged_truth(const Phantom& phantom, const ContactSolution& s, const ProbeParams& probe,
+                  const Eigen::Isometry3d& ph_M_cp, double d1_m, double d2_m, double margin_m,
+                  StrainWorkspace& ws, io::FloatMap& strain, std::span<std::int16_t> regions) noexcept;
+
 } // namespace palpa::sim
