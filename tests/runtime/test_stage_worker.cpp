@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <future>
 #include <latch>
 #include <numeric>
 #include <stdexcept>
@@ -184,4 +185,36 @@ TEST(StageWorker, SetNiceChangesOnlyTheStagesThread) {
   w.submit(); // kept for the later work
   w.wait();
   EXPECT_EQ(seen, wanted);
+}
+
+// The worker held up right after it handed its work back (where the
+// scheduler may preempt a niced worker for tens of ms): the owner's wait(),
+// busy() and next submit() still return at once. With a mutex shared
+// between them (the former hand-over, held by the worker until its next
+// wait) the owner blocked there until the worker ran again.
+TEST(StageWorker, TheOwnerNeverWaitsOnAPreemptedWorker) {
+  std::latch held(1);
+  std::latch go_on(1);
+  std::atomic<int> done{0};
+  StageWorker w([] {},
+                [&] {
+                  if (done.fetch_add(1) == 0) {
+                    held.count_down();
+                    go_on.wait(); // "preempted" after the first work
+                  }
+                });
+  w.submit();
+  held.wait(); // the worker has handed the work back and is held
+  auto owner = std::async(std::launch::async, [&] {
+    w.wait();
+    const bool busy = w.busy();
+    w.submit(); // the next frame's work: queued, not waited for
+    return busy;
+  });
+  const bool returned = owner.wait_for(std::chrono::seconds(2)) == std::future_status::ready;
+  go_on.count_down(); // let it go either way, so that the test ends
+  ASSERT_TRUE(returned) << "the owner waited on the held worker";
+  EXPECT_FALSE(owner.get());
+  w.wait(); // the second work runs once the worker goes on
+  EXPECT_EQ(done.load(), 2);
 }

@@ -58,6 +58,7 @@ mkdirSync(shots, { recursive: true });
 class StepFailure extends Error {}
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 let passed = 0;
+let failed = 0;
 let currentStep = 'start';
 const step = (name) => {
   currentStep = name;
@@ -105,7 +106,26 @@ async function cleanup() {
     while (server.exitCode === null && server.signalCode === null && Date.now() - t0 < 5000) await sleep(50);
     if (server.exitCode === null && server.signalCode === null) server.kill('SIGKILL');
   }
+  if (failed && outDir) printRunReport(outDir);
   for (const d of [userDir, process.env.PALPA_E2E_KEEP ? null : outDir]) if (d) rmSync(d, { recursive: true, force: true });
+}
+
+// After a failure: what the session's own report.md (written when palpa
+// ends on SIGINT) says about its faults and timing, before the folder goes.
+function printRunReport(dir) {
+  const path = join(dir, 'report.md');
+  if (!existsSync(path)) {
+    console.error(`no ${path}: palpa did not write its report`);
+    return;
+  }
+  const report = readFileSync(path, 'utf8').split('\n');
+  const faults = report.findIndex((l) => l.startsWith('## Faults'));
+  const lines = report.filter((l) => /Control ticks|control periods missed|modulus stage:|RF frames/.test(l));
+  if (faults >= 0) {
+    const end = report.findIndex((l, i) => i > faults && l.startsWith('## '));
+    lines.push(...report.slice(faults, end < 0 ? undefined : end).filter((l) => l.trim()));
+  }
+  console.error(`the session's report.md:\n  ${lines.join('\n  ')}`);
 }
 for (const sig of ['SIGINT', 'SIGTERM']) process.on(sig, async () => {
   await cleanup();
@@ -364,10 +384,32 @@ async function main() {
 
   step('Haptic feedback');
   await waitFor(() => page.isEnabled('#btn-haptic'), 'Haptic feedback enabled');
+  // The mode machine refuses haptic feedback while no elastogram is younger
+  // than supervisor.rf_timeout_s (there would be nothing live to feel). On a
+  // loaded machine the simulated RF can be that late (the world degrades
+  // first): that refusal has a cause, is shown on the page, and the person
+  // asks again, as this test does (counted and reported, as haptics_faded
+  // below). Any other refusal fails the step.
+  let refusalsSeen = (await page.evaluate(() => window.__palpa.refusals())).length;
+  let noImageRefusals = 0;
   await page.click('#btn-haptic');
-  await waitFor(() => { throwIfViolated(); return tel.mode === 'haptic_feedback' && tel.roi; }, 'telemetry mode = haptic_feedback with a roi');
+  await waitFor(async () => {
+    throwIfViolated();
+    if (tel.mode === 'haptic_feedback' && tel.roi) return true;
+    const refused = await page.evaluate(() => window.__palpa.refusals());
+    if (refused.length > refusalsSeen) {
+      const last = refused[refused.length - 1];
+      refusalsSeen = refused.length;
+      if (!/no live elastogram/.test(last.reason) || noImageRefusals >= 10) throw new StepFailure(`${last.what} refused: ${last.reason}${noImageRefusals ? ` (after ${noImageRefusals} refusals for no live elastogram)` : ''}`);
+      noImageRefusals++;
+      await sleep(500);
+      if (await page.isEnabled('#btn-haptic')) await page.click('#btn-haptic');
+    }
+    return false;
+  }, 'telemetry mode = haptic_feedback with a roi', Math.max(stepTimeout, 60000));
   const unholdHaptic = holdMode('haptic_feedback');
-  ok(`mode haptic_feedback (server), roi u ${tel.roi.u.toFixed(1)} v ${tel.roi.v.toFixed(0)}`);
+  ok(`mode haptic_feedback (server), roi u ${tel.roi.u.toFixed(1)} v ${tel.roi.v.toFixed(0)}` +
+     (noImageRefusals ? `; asked ${noImageRefusals + 1} times: refused ${noImageRefusals} times for no live elastogram (the simulated RF late)` : ''));
 
   step('drag the ROI on the strain map');
   // The page takes a drag only once its own telemetry says haptic feedback
@@ -461,7 +503,6 @@ async function main() {
   ok(`no page errors (${telCount} telemetry messages seen by the viewer)`);
 }
 
-let failed = 0;
 try {
   await main();
 } catch (e) {
