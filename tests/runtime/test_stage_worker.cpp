@@ -196,7 +196,8 @@ TEST(StageWorker, TheOwnerNeverWaitsOnAPreemptedWorker) {
   std::latch held(1);
   std::latch go_on(1);
   std::atomic<int> done{0};
-  StageWorker w([] {},
+  std::atomic<int> runs{0};
+  StageWorker w([&] { ++runs; },
                 [&] {
                   if (done.fetch_add(1) == 0) {
                     held.count_down();
@@ -215,6 +216,6 @@ TEST(StageWorker, TheOwnerNeverWaitsOnAPreemptedWorker) {
   go_on.count_down(); // let it go either way, so that the test ends
   ASSERT_TRUE(returned) << "the owner waited on the held worker";
   EXPECT_FALSE(owner.get());
-  w.wait(); // the second work runs once the worker goes on
-  EXPECT_EQ(done.load(), 2);
+  w.wait();                  // the second work runs once the worker goes on
+  EXPECT_EQ(runs.load(), 2); // (after_done of the second may not have run yet)
 }

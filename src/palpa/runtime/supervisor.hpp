@@ -106,7 +106,14 @@ struct SupervisorParams {
   double robot_timeout_s = 0.005;
   double haptic_timeout_s = 0.1;
   double rf_timeout_s = 0.2;
-  int max_consecutive_overruns = 5;         ///< missed periods in a row that matter -> SafeStop (overrun)
+  /// Missed periods in a row that matter -> SafeStop (overrun). 20 ms: on
+  /// this project's 2-core VM the host stalls a SCHED_FIFO thread for 5-13
+  /// ms at times (README "Real time on a virtual machine"), and 5 stopped
+  /// the console's e2e at its defaults in CI. 20 ms of the last twist at the
+  /// 0.05 m/s speed limit is 1 mm (about 1 N on the paper's phantom), and
+  /// the robot's own command watchdog holds the arm before that (10 ms in
+  /// the simulated one); a stalled thread (control_stall 50 ms) still stops.
+  int max_consecutive_overruns = 20;
   double still_linear_speed_m_per_s = 1e-4; ///< at or under this (and the angular bound) the robot is still
   double still_angular_speed_rad_per_s = 1e-3;
   bool idle_overruns_stop = false; ///< true: idle missed periods count towards SafeStop too (strict)
