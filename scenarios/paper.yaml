@@ -130,13 +130,14 @@ elasto:
 # elastography"); rate_hz caps it (at most rate_hz maps/s).
 # On: --set modulus.enabled=true --set modulus.render_law=modulus
 modulus:
-  enabled: false            # reconstruction on its own thread; modulus/ maps beside their truth in the run folder
-  rate_hz: 2.0              # one pair reconstructed per 0.5 s of frames (lock-step: also the map's latency)
-  render_law: strain_ratio  # modulus: haptic spring k = k_per_kPa * E_roi[kPa]; strain_ratio: the strain ratio (DESIGN.md)
+  enabled: true             # reconstruction on its own thread; modulus/ maps beside their truth in the run folder
+  rate_hz: 4.0              # one pair reconstructed per 0.25 s of frames (lock-step: also the map's latency)
+  render_law: modulus       # haptic spring k = k_per_kPa * E_roi[kPa]; strain_ratio: the paper's strain ratio (DESIGN.md)
   k_per_kPa: 6.25           # N/m per kPa: 8-400 kPa onto the device's 50-2500 N/m (40 kPa background: 250 N/m)
   stale_after_s: 2.0        # an older modulus map is not rendered (the force fades)
+  average_s: 2.0            # the map rendered: mean of the reconstructions of the last 2 s (one palpation cycle)
   min_force_increment_N: 0.1   # pairs whose force changed less are skipped (sensor noise 0.03 N per sample)
-  force_window_s: 0.01        # the force at a frame: mean of the samples within +-10 ms of its stamp
+  force_window_s: 0.01        # the force at a frame: line through the samples within +-10 ms of its stamp
   elevation_contact_width_m: 0.02   # the transducer's footprint in elevation (E is proportional to 1/w)
   warm_start: true          # a map starts from the previous one (3 iterations, 2 contact solves, instead of 7 and 6) ...
   cold_start_every: 8       # ... but every 8th map, which starts cold (mechanics/modulus.hpp "Warm start")

@@ -19,7 +19,9 @@
 #
 # Environment:
 #   PALPA_ASAN_DIR      build folder (default: build-asan)
-#   PALPA_FUZZ_SECONDS  seconds per fuzzer (default 30; 0 skips fuzzing)
+#   PALPA_FUZZ_SECONDS  seconds per fuzzer at most (default 30; 0 skips fuzzing)
+#   PALPA_FUZZ_PLATEAU_SECONDS  a fuzzer that found no new input for this long
+#                       is stopped before (default 8)
 #   PALPA_FUZZ_PARALLEL fuzzers run at once (default 2: the CI machine has 2 cores)
 #   CI=true             warnings become errors (as in scripts/setup.sh)
 set -euo pipefail
@@ -45,6 +47,7 @@ fi
 PALPA_BUILD_DIR=build "$root/scripts/setup.sh" >/dev/null # packages (and the normal build)
 build="${PALPA_ASAN_DIR:-build-asan}"
 seconds="${PALPA_FUZZ_SECONDS:-30}"
+plateau="${PALPA_FUZZ_PLATEAU_SECONDS:-8}"
 parallel="${PALPA_FUZZ_PARALLEL:-2}"
 werror=OFF
 [[ "${CI:-}" == "true" ]] && werror=ON
@@ -54,8 +57,16 @@ cxx="$(command -v clang++-14 || command -v clang++ || true)"
 t_start=$SECONDS
 # -gline-tables-only: the sanitizers' stack traces need file:line only, and
 # full debug info of the Eigen-heavy code doubles the build and link time.
+# -fno-sanitize=object-size: UBSan's object-size check (an access past the
+# end of an object whose size the compiler can see) is the one check
+# AddressSanitizer already makes, for every heap, stack and global object;
+# it is also the costly one to compile: clang-14 with address + that check
+# alone took 19.9 s on control/palpation.cpp, with address + any other
+# single UBSan check 9.5-14.8 s, and leaving it out of address,undefined cut
+# that file 24.7 -> 19.8 s and tests/kinematics/test_kinematics.cpp
+# 47.2 -> 39.8 s (session 13, one run each on a noisy machine).
 cmake -S . -B "$build" -G Ninja -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG -fno-sanitize=object-size" \
   -DPALPA_SANITIZE=address,undefined -DPALPA_FUZZ=ON -DPALPA_BUILD_BENCH=OFF -DPALPA_WEB_TESTS=OFF \
   -DPALPA_WERROR="$werror" >/dev/null
 if [[ "$mode" == --fuzz-only ]]; then
@@ -130,7 +141,33 @@ fuzz_one() {
   local dirs=("$run/corpus")
   [[ -d "fuzz/regressions/$name" ]] && dirs+=("fuzz/regressions/$name")
   local rc=0
-  UBSAN_OPTIONS=print_stacktrace=1 "$build/fuzz/$name" "${args[@]}" "${dirs[@]}" >"$run/log" 2>&1 || rc=$?
+  UBSAN_OPTIONS=print_stacktrace=1 "$build/fuzz/$name" "${args[@]}" "${dirs[@]}" >"$run/log" 2>&1 &
+  local pid=$! news=-1 still=0 now
+  # Coverage saturates: a harness that found no new input (libFuzzer's "NEW"
+  # lines) for `plateau` seconds is stopped early (SIGINT: it prints its
+  # final statistics and exits 72, taken as a pass below; a crash found
+  # before that is still its artifact).
+  # In stop 22's fresh-clone run (session 12) three of the six found nothing new after their first
+  # seconds (fuzz_igtl_message 0 new inputs in 11.9 M executions,
+  # fuzz_rdt_record 0 in 23.3 M, fuzz_fault_spec 1 in 1.4 M), while the
+  # console, MetaImage and scenario harnesses still found some in their
+  # last seconds.
+  while kill -0 "$pid" 2>/dev/null; do
+    sleep 1
+    now="$(grep -cE '^#[0-9]+[[:space:]]+NEW ' "$run/log" || true)"
+    # (counted from the end of the corpus's first pass, libFuzzer's "INITED")
+    if [[ "$now" == "$news" ]] && grep -q 'INITED' "$run/log"; then
+      still=$((still + 1))
+    else
+      still=0 news="$now"
+    fi
+    if ((still >= plateau)); then
+      touch "$run/plateau"
+      kill -INT "$pid" 2>/dev/null || true
+      break
+    fi
+  done
+  wait "$pid" || rc=$?
   echo "$rc" >"$run/rc"
 }
 
@@ -161,6 +198,12 @@ if ((seconds > 0)); then
     ft="$(sed -nE 's/.* ft: ([0-9]+).*/\1/p' <<<"$last")"
     corpus="$(find "$run/corpus" -type f | wc -l)"
     result=ok
+    # 72: libFuzzer's exit code when interrupted (-interrupted_exitcode), here
+    # only by the plateau stop above.
+    if [[ -f "$run/plateau" && "$rc" == 72 ]]; then
+      rc=0
+      result="ok (no new input for ${plateau} s: stopped)"
+    fi
     if [[ "$rc" != 0 ]] || compgen -G "$run/artifacts/*" >/dev/null; then
       result="FAILED (exit $rc)"
       failed+=("$name")

@@ -86,6 +86,16 @@ TEST(ForceHistory, WindowMeanIsUnbiasedOnARampAndNeedsTheWholeWindow) {
   // centre value, the alternating ±0.03 N averages to −0.03/21.
   EXPECT_NEAR(h.mean(0.5, 10 / 1024.0), 5.0 + 2.0 * 0.5 - 0.03 / 21.0, 1e-12);
   EXPECT_DOUBLE_EQ(h.mean(0.5, 0.0), h.at(0.5));
+  // Ends between samples, 0.3 sample periods late: samples 503..522 (20), whose
+  // mean time is 0.2 periods before the centre: their plain mean would be
+  // 2 N/s x 0.2/1024 s = 0.39 mN low; the line through them is exact on a
+  // ramp.
+  ForceHistory ramp(4096);
+  for (int k = 0; k < 1024; ++k) {
+    ramp.push(k / 1024.0, 5.0 + 2.0 * (k / 1024.0));
+  }
+  const double t_off = (512.0 + 0.3) / 1024.0;
+  EXPECT_NEAR(ramp.mean(t_off, 10 / 1024.0), 5.0 + 2.0 * t_off, 1e-12);
   EXPECT_TRUE(std::isnan(h.mean(1015 / 1024.0, 10 / 1024.0))); // ends after the newest sample
   EXPECT_TRUE(std::isnan(h.mean(5 / 1024.0, 10 / 1024.0)));    // starts before the oldest
 }

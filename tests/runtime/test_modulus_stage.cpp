@@ -91,24 +91,32 @@ TEST(ModulusStage, LockStepTakesOnePairPerPeriodWithTheForcesAtItsFrameStamps) {
 }
 
 // palpa run: a scanner stamps its frames on its own clock (here 1.7e9 s,
-// unix time), the force samples are on the product's (0..4 s). With
-// FrameClock::taken the forces are those at the times the product took the
-// frames; the maps keep the frames' own stamps. With FrameClock::frame the
-// same frames find no force sample and are skipped.
-TEST(ModulusStage, WithTheTakenClockTheForcesAreThoseAtTheTimesTheFramesWereTaken) {
+// unix time), the force samples are on the product's (0..4 s), and the
+// product takes each frame after a delay that varies: 4 ms at every 4th
+// frame, up to 23 ms more at the others (transport, and the wait for the
+// control loop's frame boundary). With FrameClock::taken each frame's own
+// stamp is mapped onto the force clock by the least delay (4 ms): ΔF spans
+// the frames' own 0.1 s whatever the delays of the two frames were (taking
+// the force at each frame's taking would put their difference, up to
+// 2 N/s x 23 ms = 0.046 N, into ΔF). The maps keep the frames' own stamps.
+// With FrameClock::frame the same frames find no force sample and are
+// skipped. Tolerance: a stamp near 1.7e9 s is a double to 0.24 µs, 0.5 µN
+// of this 2 N/s ramp.
+TEST(ModulusStage, WithTheTakenClockTheForcesAreAtTheFramesOwnStampsOnTheForceClock) {
   constexpr double kScannerEpoch = 1.7e9;
-  constexpr double kTakeLag = 0.004; // the product takes a frame 4 ms after the force clock's 0.025 k
+  constexpr double kLeastDelay = 0.004;
+  const auto delay = [](std::uint64_t k) { return kLeastDelay + (k % 4 == 0 ? 0.0 : 1e-3 * ((k * 7) % 24)); };
   for (const auto clock :
        {runtime::ModulusStage::FrameClock::taken, runtime::ModulusStage::FrameClock::frame}) {
     Rig rig(1.0);
     runtime::ModulusStage stage(setup(), rig.frame, rig.strain, rig.forces, false, clock);
     std::vector<runtime::PublishedModulus> seen;
     stage.on_published([&](const runtime::PublishedModulus& m) { seen.push_back(m); });
-    for (std::uint64_t k = 0; k < 30; ++k) {
+    for (std::uint64_t k = 0; k < 70; ++k) {
       rig.frame.timestamp_s = kScannerEpoch + 0.025 * static_cast<double>(k);
       rig.frame.frame_id = k + 1;
       stage.on_frame(
-          {rig.frame, k, k >= 4, k >= 4 ? k - 4 : 0, rig.strain, 0.025 * static_cast<double>(k) + kTakeLag});
+          {rig.frame, k, k >= 4, k >= 4 ? k - 4 : 0, rig.strain, 0.025 * static_cast<double>(k) + delay(k)});
     }
     stage.finish();
     if (clock == runtime::ModulusStage::FrameClock::frame) {
@@ -116,13 +124,91 @@ TEST(ModulusStage, WithTheTakenClockTheForcesAreThoseAtTheTimesTheFramesWereTake
       EXPECT_GT(stage.skipped_force(), 0);
       continue;
     }
-    ASSERT_EQ(seen.size(), 2u); // frames 4 and 24
+    ASSERT_EQ(seen.size(), 4u); // frames 4, 24, 44, 64
     for (std::size_t i = 0; i < seen.size(); ++i) {
       const double k_post = 4.0 + 20.0 * static_cast<double>(i);
       EXPECT_NEAR(seen[i].timestamp_s, kScannerEpoch + 0.025 * k_post, 1e-6);
       EXPECT_NEAR(seen[i].pre_timestamp_s, kScannerEpoch + 0.025 * (k_post - 4.0), 1e-6);
-      EXPECT_NEAR(seen[i].force_pre_N, 5.0 + 2.0 * (0.025 * (k_post - 4.0) + kTakeLag), 1e-9);
-      EXPECT_NEAR(seen[i].force_increment_N, 0.2, 1e-9);
+      // The pre frame (k_post − 4, a multiple of 4) came after the least delay.
+      EXPECT_NEAR(seen[i].force_pre_N, 5.0 + 2.0 * (0.025 * (k_post - 4.0) + kLeastDelay), 1e-6);
+      EXPECT_NEAR(seen[i].force_increment_N, 0.2, 1e-6);
+    }
+  }
+  // A frame whose delay varies alone: the post frame 24 taken 23 ms late,
+  // the pre frame 20 on time; ΔF is still the frames' own 0.2 N. Both forces
+  // are later by the least delay's creep over the one frame since the last
+  // least delay (1 ms/s x 25 ms).
+  Rig rig(1.0);
+  runtime::ModulusStage stage(setup(), rig.frame, rig.strain, rig.forces, false,
+                              runtime::ModulusStage::FrameClock::taken);
+  std::vector<runtime::PublishedModulus> seen;
+  stage.on_published([&](const runtime::PublishedModulus& m) { seen.push_back(m); });
+  for (std::uint64_t k = 0; k < 30; ++k) {
+    rig.frame.timestamp_s = kScannerEpoch + 0.025 * static_cast<double>(k);
+    rig.frame.frame_id = k + 1;
+    const double late = k == 24 ? 0.023 : 0.0;
+    stage.on_frame({rig.frame, k, k >= 4, k >= 4 ? k - 4 : 0, rig.strain,
+                    0.025 * static_cast<double>(k) + kLeastDelay + late});
+  }
+  stage.finish();
+  ASSERT_EQ(seen.size(), 2u);
+  EXPECT_EQ(seen[1].post_push, 24u);
+  EXPECT_NEAR(seen[1].force_increment_N, 0.2, 1e-6);
+  EXPECT_NEAR(seen[1].force_pre_N, 5.0 + 2.0 * (0.025 * 20.0 + kLeastDelay + 1e-3 * 0.025), 1e-6);
+}
+
+// Persistence (ModulusSetup::average_s): each published map is the mean of
+// the reconstructions of the last average_s. Pairs of alternately 0.5 % and
+// 1 % strain (maps of E and about E / 2), one every 0.5 s: with average_s
+// 0.5 s the map published is, pixel by pixel, the mean of the last two
+// reconstructions (the first alone), which are those a stage without
+// averaging publishes (each reconstruction starts warm from the last
+// reconstruction, not from the mean).
+TEST(ModulusStage, PersistenceAveragesTheReconstructionsOfTheLastAverageS) {
+  const auto run = [](double average_s) {
+    Rig rig(1.0);
+    runtime::ModulusSetup s = setup();
+    s.average_s = average_s;
+    runtime::ModulusStage stage(s, rig.frame, rig.strain, rig.forces, false);
+    std::vector<runtime::PublishedModulus> seen;
+    stage.on_published([&](const runtime::PublishedModulus& m) { seen.push_back(m); });
+    for (std::uint64_t k = 0; k < 70; ++k) {
+      std::fill(rig.strain.data.begin(), rig.strain.data.end(), (k / 20) % 2 == 0 ? 0.005F : 0.01F);
+      rig.feed(stage, k);
+    }
+    stage.finish();
+    return std::make_pair(seen, stage.mean_maps_averaged());
+  };
+  const auto [alone, alone_mean] = run(0.0);
+  const auto [averaged, averaged_mean] = run(0.5);
+  ASSERT_EQ(alone.size(), 4u);
+  ASSERT_EQ(averaged.size(), 4u);
+  EXPECT_DOUBLE_EQ(alone_mean, 1.0);
+  EXPECT_DOUBLE_EQ(averaged_mean, (1.0 + 2.0 + 2.0 + 2.0) / 4.0);
+  // The two kinds of pair give maps a factor of about 2 apart.
+  const std::vector<float>& e0 = alone[0].modulus.data;
+  const std::vector<float>& e1 = alone[1].modulus.data;
+  int finite = 0;
+  double ratio_sum = 0.0;
+  for (std::size_t p = 0; p < e0.size(); ++p) {
+    if (std::isfinite(e0[p]) && std::isfinite(e1[p])) {
+      ratio_sum += e0[p] / e1[p];
+      ++finite;
+    }
+  }
+  ASSERT_GT(finite, 100);
+  EXPECT_NEAR(ratio_sum / finite, 2.0, 0.3);
+  for (std::size_t i = 0; i < averaged.size(); ++i) {
+    EXPECT_EQ(averaged[i].maps_averaged, i == 0 ? 1 : 2);
+    const std::vector<float>& a = averaged[i].modulus.data;
+    for (std::size_t p = 0; p < a.size(); ++p) {
+      const float now = alone[i].modulus.data[p];
+      const float before = i == 0 ? now : alone[i - 1].modulus.data[p];
+      if (i == 0 && std::isnan(now)) {
+        ASSERT_TRUE(std::isnan(a[p])) << "pixel " << p;
+      } else if (std::isfinite(now) && std::isfinite(before)) {
+        ASSERT_FLOAT_EQ(a[p], (now + before) / 2.0F) << "map " << i << " pixel " << p;
+      }
     }
   }
 }
@@ -202,6 +288,7 @@ TEST(ModulusStage, PacedItDropsWhatComesWhileBusyAndSkipsPairsWithoutForce) {
 // product took it, before the force samples of the next force_window_s
 // exist. The window then ends at the taken time, so the pair still finds
 // its forces (a window centred on it found none on an idle machine).
+// Tolerance: a stamp near 1.7e9 s rounds to 0.24 µs (0.5 µN of the ramp).
 TEST(ModulusStage, WithTheTakenClockTheForceWindowEndsWhenTheFrameWasTaken) {
   Rig rig(1.0);
   runtime::ForceHistory live{8192}; // filled only up to each frame's taken time
@@ -227,10 +314,10 @@ TEST(ModulusStage, WithTheTakenClockTheForceWindowEndsWhenTheFrameWasTaken) {
   // skipped, the next one taken.
   EXPECT_EQ(seen[0].pre_push, 1u);
   for (const auto& m : seen) {
-    // F = 5 + 2 t is linear: the mean over [taken − 2w, taken] is F(taken − w),
-    // to half a sample period (which samples at 1 ms fall inside the window's ends).
+    // F = 5 + 2 t is linear: the line through the samples of
+    // [taken − 2w, taken] gives F(taken − w).
     const double taken_pre = 0.025 * static_cast<double>(m.pre_push) + 0.004;
-    EXPECT_NEAR(m.force_pre_N, 5.0 + 2.0 * (taken_pre - 0.01), 1.5e-3);
-    EXPECT_NEAR(m.force_increment_N, 2.0 * 0.025 * static_cast<double>(m.post_push - m.pre_push), 1.5e-3);
+    EXPECT_NEAR(m.force_pre_N, 5.0 + 2.0 * (taken_pre - 0.01), 1e-6);
+    EXPECT_NEAR(m.force_increment_N, 2.0 * 0.025 * static_cast<double>(m.post_push - m.pre_push), 1e-6);
   }
 }

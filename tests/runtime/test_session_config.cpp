@@ -331,8 +331,10 @@ TEST(SessionConfig, ModulusSectionIsReadAndRangeChecked) {
            Case{"modulus.cold_start_every", "0", "modulus.cold_start_every"},
            Case{"modulus.warm_start", "sometimes", "modulus.warm_start"},
            Case{"modulus.gain", "1", "modulus.gain"},
-           // The kPa law renders from the live map: without the stage it has none.
-           Case{"modulus.render_law", "modulus", "modulus.enabled: true"},
+           // The kPa law (paper.yaml's) renders from the live map: without the
+           // stage it has none.
+           Case{"modulus.enabled", "false", "modulus.enabled: true"},
+           Case{"modulus.average_s", "11", "modulus.average_s"},
        }) {
     const std::string msg = with(k.key, k.value);
     EXPECT_NE(msg.find(k.expect), std::string::npos) << k.key << "=" << k.value << " -> '" << msg << "'";

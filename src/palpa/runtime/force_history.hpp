@@ -97,10 +97,12 @@ public:
     return f0 + w * (f1 - f0);
   }
 
-  /// Reader. The mean of the samples stamped in [t_s − half_window_s,
-  /// t_s + half_window_s] (a symmetric window: unbiased on a force ramp, and
-  /// n samples divide the sensor noise by √n); at(t_s) for a zero window. NaN
-  /// when the window is not wholly inside the samples held, or overtaken.
+  /// Reader. The force at t_s from the samples stamped in [t_s −
+  /// half_window_s, t_s + half_window_s]: the least-squares line through them,
+  /// at t_s (exact on a force ramp whichever samples the window's ends take
+  /// in; with the samples symmetric about t_s their mean; n samples divide
+  /// the sensor noise by about √n); at(t_s) for a zero window. NaN when the
+  /// window is not wholly inside the samples held, or overtaken.
   [[nodiscard]] double mean(double t_s, double half_window_s) const noexcept {
     constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
     if (!(half_window_s > 0.0)) {
@@ -129,16 +131,29 @@ public:
         hi = mid;
       }
     }
-    double sum = 0.0;
+    // The least-squares line through the window's samples, at t_s (times
+    // taken from t_s): their mean, moved along the line's slope from the
+    // samples' mean time to t_s. Which samples fall inside the window's ends
+    // then does not matter on a ramp (the plain mean is off by the slope
+    // times up to half a sample period).
+    double sf = 0.0, st = 0.0, stt = 0.0, stf = 0.0;
     int count = 0;
     for (std::uint64_t i = lo; i < n && t_of(i) <= hi_t; ++i) {
-      sum += f_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_acquire);
+      const double f = f_[static_cast<std::size_t>(i % capacity_)].load(std::memory_order_acquire);
+      const double dt = t_of(i) - t_s;
+      sf += f;
+      st += dt;
+      stt += dt * dt;
+      stf += dt * f;
       ++count;
     }
     if (count == 0 || count_.load(std::memory_order_relaxed) - first >= capacity_) {
       return kNaN;
     }
-    return sum / count;
+    const double mf = sf / count, mt = st / count;
+    const double var = stt / count - mt * mt;
+    constexpr double kMinSpread_s2 = 1e-14; // (0.1 µs)²: one sample, or all at one time
+    return var > kMinSpread_s2 ? mf - (stf / count - mt * mf) / var * mt : mf;
   }
 
   [[nodiscard]] std::size_t capacity() const noexcept { return capacity_; }

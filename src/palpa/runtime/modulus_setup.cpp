@@ -21,6 +21,8 @@ void ModulusSetup::validate() const {
           "a count of maps in [1, 1000]");
   require(std::isfinite(stale_after_s) && stale_after_s > 0.0, "stale_after_s", stale_after_s,
           "a time > 0 s");
+  require(std::isfinite(average_s) && average_s >= 0.0 && average_s <= kMaxAverage_s, "average_s", average_s,
+          "a time in [0, 10] s");
 }
 
 void read_modulus(const io::YamlSection& top, ModulusSetup& m) {
@@ -28,7 +30,7 @@ void read_modulus(const io::YamlSection& top, ModulusSetup& m) {
       "modulus", {"enabled", "rate_hz", "render_law", "k_per_kPa", "stale_after_s", "min_force_increment_N",
                   "force_window_s", "elevation_contact_width_m", "domain_half_width_m", "domain_depth_m",
                   "element_size_m", "poisson_ratio", "iterations", "warm_start", "warm_iterations",
-                  "warm_detail_kept", "cold_start_every"});
+                  "warm_detail_kept", "cold_start_every", "average_s"});
   s.boolean("enabled", m.enabled);
   s.real("rate_hz", m.rate_hz, 0.0, 40.0, true);
   int law = static_cast<int>(m.render_law);
@@ -38,6 +40,7 @@ void read_modulus(const io::YamlSection& top, ModulusSetup& m) {
   s.real("stale_after_s", m.stale_after_s, 0.0, 60.0, true);
   s.real("min_force_increment_N", m.min_force_increment_N, 0.0, 10.0, true);
   s.real("force_window_s", m.force_window_s, 0.0, 0.5);
+  s.real("average_s", m.average_s, 0.0, ModulusSetup::kMaxAverage_s);
   auto& p = m.params;
   s.real("elevation_contact_width_m", p.probe.elevation_contact_width_m, 0.0, 0.2, true);
   double half_width = 0.5 * (p.domain_x_max_m - p.domain_x_min_m);

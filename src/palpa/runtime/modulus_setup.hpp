@@ -9,7 +9,7 @@
 ///             k_per_kPa, stale_after_s, min_force_increment_N, force_window_s,
 ///             elevation_contact_width_m, domain_half_width_m, domain_depth_m,
 ///             element_size_m, poisson_ratio, iterations, warm_start,
-///             warm_iterations, warm_detail_kept, cold_start_every
+///             warm_iterations, warm_detail_kept, cold_start_every, average_s
 
 #include "palpa/haptics/stiffness.hpp"
 #include "palpa/io/yaml_section.hpp"
@@ -42,6 +42,20 @@ struct ModulusSetup {
   /// failed map) cold (modulus.hpp "Warm start").
   bool warm_start = true;
   int cold_start_every = 8;
+  /// Persistence: the published map is the pixel-wise mean of the maps
+  /// whose post frames lie within this of the newest one's (0: each map
+  /// alone), s. One map comes from one pair, and its E scales with that
+  /// pair's ΔF: a map carries the noise of ΔF (0.1-0.5 N per pair) and of
+  /// one strain estimate, and a bias with the pair's phase in the palpation
+  /// cycle (ThreeStations.nominal, one map at a time: the rendered stiffness
+  /// over background, binned by the palpation's phase when rendered, had
+  /// medians of 166-185 N/m at mid-force and 240-270 N/m near the turning
+  /// points). 2 s, the paper's palpation period, averages a whole cycle.
+  /// While the probe moves (teleoperation) it blurs the map by the probe's
+  /// travel over that time; the haptic law reads the map in haptic feedback,
+  /// where the probe palpates in place.
+  double average_s = 2.0;
+  static constexpr double kMaxAverage_s = 10.0;
   /// The reconstruction (the probe's arc and aperture are the RF frame's;
   /// the elevation contact width and the tissue block are set here).
   mechanics::ModulusParams params{};

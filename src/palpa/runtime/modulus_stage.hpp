@@ -15,13 +15,22 @@
 /// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre), each the mean over
 /// ± force_window_s of the stamp. Which stamp: FrameClock::frame, the RF
 /// frame's own (palpa sim: the world's frames and force samples share its
-/// clock); FrameClock::taken, the time the product took the frame
-/// (ImagingFrame::taken_s), on the force sensor's clock, the window then
-/// ending at that time ([t − 2 force_window_s, t]: the later samples do not
-/// exist yet) (palpa run: a scanner stamps its frames on its own
-/// clock, the sensor's samples are stamped on arrival; the frame's
-/// acquisition latency, a frame period at most, is not compensated, and it
-/// cancels in ΔF but for the force's change over it). Maps start warm from the previous one
+/// clock); FrameClock::taken (palpa run: a scanner stamps its frames on its
+/// own clock, the sensor's samples are stamped on arrival), the frame's own
+/// stamp mapped onto the force sensor's clock by the least delay seen from a
+/// frame's stamp to the time the product took it (ImagingFrame::taken_s),
+/// that least delay creeping up by 1 ms per second of frames so that it
+/// follows a drift of the clocks; the window then ends at the mapped time
+/// ([t − 2 force_window_s, t]: the later samples may not exist yet). The
+/// delay of each frame (transport, and the wait for the control loop's next
+/// frame boundary: 0 to a frame period) varies from frame to frame, and
+/// taking the force at each frame's own taking put that variation into ΔF:
+/// on ThreeStations.nominal's 1 Hz ±3 N palpation, up to 18.8 N/s, 10 ms of
+/// it is 0.19 N against a pair's ΔF of 0.1-0.5 N, and the kPa spring then
+/// swung 70-970 N/m from map to map. The least delay is the same for both
+/// frames of a pair, so ΔF spans exactly the frames' own interval; what is
+/// left is that constant delay (the fastest frame's transport), which shifts
+/// both forces alike. Maps start warm from the previous one
 /// but every cold_start_every-th (modulus_setup.hpp). A published elastogram is
 /// taken when at least 1/rate_hz of frame time has passed since the last one
 /// taken and |ΔF| ≥ min_force_increment_N; the strain map is copied into the
@@ -42,9 +51,16 @@
 /// its hand-over). Not real-time on the imaging thread (copies a map per
 /// taken elastogram); the reconstruction allocates per forward solve
 /// (modulus.hpp).
+///
+/// Persistence. The map published is the pixel-wise mean of the
+/// reconstructions whose post frames lie within ModulusSetup::average_s of
+/// the newest one's (finite values only; NaN where none is), computed on the
+/// stage's thread; a reconstruction starts warm from the last
+/// reconstruction, not from that mean.
 
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <vector>
 
 #include "palpa/io/image.hpp"
@@ -68,6 +84,7 @@ struct PublishedModulus {
   std::uint64_t frame_id = 0;  ///< post frame
   std::uint64_t post_push = 0; ///< push order of the post frame (imaging)
   std::uint64_t pre_push = 0;  ///< push order of the pre frame
+  int maps_averaged = 0;       ///< reconstructions in `modulus` (ModulusSetup::average_s)
   bool warm = false;           ///< started warm from the map before (ModulusStart::warm)
   bool valid = false;          ///< false: never filled
 };
@@ -113,6 +130,10 @@ public:
   [[nodiscard]] int failed() const noexcept { return failed_; }
   /// Published maps that started warm from the one before.
   [[nodiscard]] int warm_maps() const noexcept { return warm_maps_; }
+  /// Reconstructions per published map (mean; ModulusSetup::average_s).
+  [[nodiscard]] double mean_maps_averaged() const noexcept {
+    return published_ > 0 ? static_cast<double>(averaged_sum_) / published_ : 0.0;
+  }
   [[nodiscard]] double mean_ms_per_map() const noexcept;
   /// CPU time of the stage's thread per reconstruction (mean, ms): with the
   /// wall time above, the share of a core the scheduler gave the thread
@@ -124,6 +145,9 @@ public:
 private:
   void run();
   void collect();
+  /// Stage thread: adds the reconstruction to the persistence ring and
+  /// writes the mean into `out`; the number of maps in it.
+  int average_into(std::vector<float>& out);
 
   ModulusSetup setup_;
   mechanics::ModulusParams params_;
@@ -132,7 +156,12 @@ private:
   FrameClock clock_;
   mechanics::ModulusWorkspace ws_;
   std::vector<double> frame_stamps_; ///< by push order, ring: the frames' own stamps
-  std::vector<double> force_stamps_; ///< the same frames on the force history's clock (FrameClock)
+  /// FrameClock::taken: the scanner's clock to the force history's (the
+  /// least delay, creeping up; file comment), s, and the stamp it was set at.
+  static constexpr double kOffsetCreep = 1e-3;
+  double offset_s_ = std::numeric_limits<double>::quiet_NaN();
+  double offset_at_s_ = 0.0;
+  double epoch_s_ = 0.0; ///< the first frame's stamp: the offset is from it
   // Stage input (the stage's between submit and collect).
   io::FloatMap strain_in_;
   PublishedModulus job_{};
@@ -142,9 +171,17 @@ private:
   double job_cpu_ms_ = 0.0;
   bool in_flight_ = false;
   double last_taken_s_ = -1e300;
+  // Persistence (ModulusSetup::average_s), the stage thread's: the last
+  // reconstructions (a ring) and their post frames' stamps (NaN: empty).
+  std::vector<std::vector<float>> history_;
+  std::vector<double> history_t_;
+  std::size_t history_next_ = 0;
+  std::vector<int> counts_; ///< per pixel: maps with a finite value (the mean's)
+  int job_averaged_ = 0;
   util::TripleBuffer<PublishedModulus> buffer_;
   std::function<void(const PublishedModulus&)> on_published_;
   int taken_ = 0, published_ = 0, dropped_busy_ = 0, skipped_force_ = 0, failed_ = 0, warm_maps_ = 0;
+  long averaged_sum_ = 0;
   double ms_sum_ = 0.0, cpu_ms_sum_ = 0.0;
   double first_published_s_ = 0.0, last_published_s_ = 0.0;
   const PublishedModulus* view_ = nullptr;

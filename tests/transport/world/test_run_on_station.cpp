@@ -357,7 +357,8 @@ TEST(RunDevices, AScannerFallingSilentInHapticFeedbackFadesTheHapticsAndNothingE
   // about 2.5 s.
   const runtime::SessionConfig cfg = runtime::load_session_config(
       kScenario,
-      {{"faults", "[{type: rf_dropout, start_s: 8.0, duration_s: 1.5}]"}, {"modulus.enabled", "false"}});
+      {{"faults", "[{type: rf_dropout, start_s: 8.0, duration_s: 1.5}]"}, {"modulus.enabled", "false"},
+       {"modulus.render_law", "strain_ratio"}});
   OnStation on(cfg);
   HapticFeedbackHand hand;
   on.devices().haptic = {&hand, "haptic (the test's hand)"};
