@@ -105,7 +105,9 @@ TEST(ModulusStage, LockStepTakesOnePairPerPeriodWithTheForcesAtItsFrameStamps) {
 TEST(ModulusStage, WithTheTakenClockTheForcesAreAtTheFramesOwnStampsOnTheForceClock) {
   constexpr double kScannerEpoch = 1.7e9;
   constexpr double kLeastDelay = 0.004;
-  const auto delay = [](std::uint64_t k) { return kLeastDelay + (k % 4 == 0 ? 0.0 : 1e-3 * ((k * 7) % 24)); };
+  const auto delay = [](std::uint64_t k) {
+    return kLeastDelay + (k % 4 == 0 ? 0.0 : 1e-3 * static_cast<double>((k * 7) % 24));
+  };
   for (const auto clock :
        {runtime::ModulusStage::FrameClock::taken, runtime::ModulusStage::FrameClock::frame}) {
     Rig rig(1.0);

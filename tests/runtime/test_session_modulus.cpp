@@ -336,9 +336,11 @@ TEST(SessionModulus, ModulusLawRisesOverEveryInclusionAndCutsTheStrainRatiosDept
 // sees a modulus map: the console then sends hello.modulus null and no
 // modulus_map image (PROTOCOL.md).
 TEST(SessionModulus, WithTheStageOffObserversAreToldSoAndSeeNoMap) {
-  const runtime::SessionConfig cfg = runtime::load_session_config(
-      kScenario, {{"session.duration_s", "2.0"}, {"snapshots", "[]"}, {"modulus.enabled", "false"},
-                  {"modulus.render_law", "strain_ratio"}});
+  const runtime::SessionConfig cfg =
+      runtime::load_session_config(kScenario, {{"session.duration_s", "2.0"},
+                                               {"snapshots", "[]"},
+                                               {"modulus.enabled", "false"},
+                                               {"modulus.render_law", "strain_ratio"}});
   const fs::path dir =
       fs::temp_directory_path() / ("palpa-session-modulus-off-" + std::to_string(::getpid()));
   fs::remove_all(dir);

@@ -247,14 +247,16 @@ std::string modulus_stage_note(const ModulusStage& stage, double simulated_s) {
   const double span = stage.last_published_s() - stage.first_published_s();
   return fmt::format(
       "modulus stage: {} maps published in {:.1f} s of timeline ({:.2f} maps/s over the span of their "
-      "frames; {} of them warm-started from the map before), {:.0f} ms wall per reconstruction (mean, "
+      "frames; {} of them warm-started from the map before; each the mean of {:.1f} reconstructions, "
+      "those of the last {:.1f} s), {:.0f} ms wall per reconstruction (mean, "
       "its own thread: at most {:.1f} maps/s) of which {:.0f} ms CPU (the thread had {:.0f} % of a core "
       "while busy); pairs taken {}, dropped while busy {}, skipped for |dF| too small or no force sample "
       "{}, failed {}",
       stage.published(), simulated_s, stage.published() > 1 ? (stage.published() - 1) / span : 0.0,
-      stage.warm_maps(), stage.mean_ms_per_map(), 1000.0 / stage.mean_ms_per_map(),
-      stage.mean_cpu_ms_per_map(), 100.0 * stage.mean_cpu_ms_per_map() / stage.mean_ms_per_map(),
-      stage.taken(), stage.dropped_busy(), stage.skipped_force(), stage.failed());
+      stage.warm_maps(), stage.mean_maps_averaged(), stage.average_s(), stage.mean_ms_per_map(),
+      1000.0 / stage.mean_ms_per_map(), stage.mean_cpu_ms_per_map(),
+      100.0 * stage.mean_cpu_ms_per_map() / stage.mean_ms_per_map(), stage.taken(), stage.dropped_busy(),
+      stage.skipped_force(), stage.failed());
 }
 
 void modulus_notes(const ModulusStage& stage, const ModulusSnapshots& snaps, double simulated_s,

@@ -87,7 +87,8 @@ int ModulusStage::average_into(std::vector<float>& out) {
   const double t = job_.timestamp_s;
   const std::size_t n = history_.size();
   if (n > 0 && !(t >= history_t_[(history_next_ + n - 1) % n])) {
-    std::fill(history_t_.begin(), history_t_.end(), std::numeric_limits<double>::quiet_NaN()); // time went back
+    std::fill(history_t_.begin(), history_t_.end(),
+              std::numeric_limits<double>::quiet_NaN()); // time went back
   }
   if (n == 0) {
     out = ws_.modulus.data; // same size: no allocation
@@ -113,7 +114,8 @@ int ModulusStage::average_into(std::vector<float>& out) {
     }
   }
   for (std::size_t i = 0; i < out.size(); ++i) {
-    out[i] = counts_[i] > 0 ? out[i] / static_cast<float>(counts_[i]) : std::numeric_limits<float>::quiet_NaN();
+    out[i] =
+        counts_[i] > 0 ? out[i] / static_cast<float>(counts_[i]) : std::numeric_limits<float>::quiet_NaN();
   }
   return maps;
 }

@@ -25,9 +25,9 @@
 /// delay of each frame (transport, and the wait for the control loop's next
 /// frame boundary: 0 to a frame period) varies from frame to frame, and
 /// taking the force at each frame's own taking put that variation into ΔF:
-/// on ThreeStations.nominal's 1 Hz ±3 N palpation, up to 18.8 N/s, 10 ms of
-/// it is 0.19 N against a pair's ΔF of 0.1-0.5 N, and the kPa spring then
-/// swung 70-970 N/m from map to map. The least delay is the same for both
+/// on the paper's ±3 N palpation over 2 s, up to 9.4 N/s, 10 ms of it is
+/// 0.09 N against a pair's ΔF of 0.1-0.5 N, and in ThreeStations.nominal the
+/// kPa spring then swung 70-970 N/m from map to map. The least delay is the same for both
 /// frames of a pair, so ΔF spans exactly the frames' own interval; what is
 /// left is that constant delay (the fastest frame's transport), which shifts
 /// both forces alike. Maps start warm from the previous one
@@ -130,6 +130,7 @@ public:
   [[nodiscard]] int failed() const noexcept { return failed_; }
   /// Published maps that started warm from the one before.
   [[nodiscard]] int warm_maps() const noexcept { return warm_maps_; }
+  [[nodiscard]] double average_s() const noexcept { return setup_.average_s; }
   /// Reconstructions per published map (mean; ModulusSetup::average_s).
   [[nodiscard]] double mean_maps_averaged() const noexcept {
     return published_ > 0 ? static_cast<double>(averaged_sum_) / published_ : 0.0;

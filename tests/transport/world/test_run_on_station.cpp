@@ -356,9 +356,9 @@ TEST(RunDevices, AScannerFallingSilentInHapticFeedbackFadesTheHapticsAndNothingE
   // dropout falls 5-8 s into the product's run, haptic feedback starting at
   // about 2.5 s.
   const runtime::SessionConfig cfg = runtime::load_session_config(
-      kScenario,
-      {{"faults", "[{type: rf_dropout, start_s: 8.0, duration_s: 1.5}]"}, {"modulus.enabled", "false"},
-       {"modulus.render_law", "strain_ratio"}});
+      kScenario, {{"faults", "[{type: rf_dropout, start_s: 8.0, duration_s: 1.5}]"},
+                  {"modulus.enabled", "false"},
+                  {"modulus.render_law", "strain_ratio"}});
   OnStation on(cfg);
   HapticFeedbackHand hand;
   on.devices().haptic = {&hand, "haptic (the test's hand)"};
