@@ -14,6 +14,8 @@
 // Counters (per stream), as bench_igtl's:
 //   frames_sent, frames_lost (sent - taken by the scanner; the bar is 0),
 //   consumer_missed (sent - frames latest() returned), faults,
+//   first_unseen / last_unseen: the numbers of the first and the last frame
+//     latest() never returned (-1: none),
 //   latency_p50_ms / latency_p99_ms / latency_max_ms: from the header stamp
 //     (CLOCK_REALTIME just before the peer's write(), which serialises) to
 //     latest() returning the frame;
@@ -249,6 +251,18 @@ void BM_Ros2RfStream(benchmark::State& state) {
         after_send_ms.push_back(1e3 * (got_s[k] - sent_s[k]));
       }
     }
+    // Which frames the consumer never saw: the first one and the last one
+    // (-1: none), to tell a frame lost at the stream's start or end from one
+    // lost in its middle.
+    int first_unseen = -1, last_unseen = -1;
+    for (std::size_t k = 0; k < got_s.size(); ++k) {
+      if (!(got_s[k] > 0.0)) {
+        last_unseen = static_cast<int>(k);
+        first_unseen = first_unseen < 0 ? last_unseen : first_unseen;
+      }
+    }
+    state.counters["first_unseen"] = first_unseen;
+    state.counters["last_unseen"] = last_unseen;
     state.counters["after_send_p50_ms"] = quantile(after_send_ms, 0.5);
     state.counters["after_send_p99_ms"] = quantile(after_send_ms, 0.99);
     state.counters["sender_cpu_pct"] = 100.0 * (writer_cpu + side_cpu(cpu0, cpu1, true, main_tid)) / wall;
