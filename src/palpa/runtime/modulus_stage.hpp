@@ -12,8 +12,9 @@
 /// pre frame) and every published elastogram. The forces come from the
 /// control loop's ForceHistory (force_history.hpp: written at 1 kHz by the
 /// control thread, read here lock-free) at the pre and post frames' stamps:
-/// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre), each the mean over
-/// ± force_window_s of the stamp. Which stamp: FrameClock::frame, the RF
+/// F_pre = F(t_pre), ΔF = F(t_post) − F(t_pre), each from the samples
+/// within ± force_window_s of the stamp (ForceHistory::mean: the line
+/// through them, at the stamp). Which stamp: FrameClock::frame, the RF
 /// frame's own (palpa sim: the world's frames and force samples share its
 /// clock); FrameClock::taken (palpa run: a scanner stamps its frames on its
 /// own clock, the sensor's samples are stamped on arrival), the frame's own
