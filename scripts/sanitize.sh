@@ -57,16 +57,8 @@ cxx="$(command -v clang++-14 || command -v clang++ || true)"
 t_start=$SECONDS
 # -gline-tables-only: the sanitizers' stack traces need file:line only, and
 # full debug info of the Eigen-heavy code doubles the build and link time.
-# -fno-sanitize=object-size: UBSan's object-size check (an access past the
-# end of an object whose size the compiler can see) is the one check
-# AddressSanitizer already makes, for every heap, stack and global object;
-# it is also the costly one to compile: clang-14 with address + that check
-# alone took 19.9 s on control/palpation.cpp, with address + any other
-# single UBSan check 9.5-14.8 s, and leaving it out of address,undefined cut
-# that file 24.7 -> 19.8 s and tests/kinematics/test_kinematics.cpp
-# 47.2 -> 39.8 s (session 13, one run each on a noisy machine).
 cmake -S . -B "$build" -G Ninja -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG -fno-sanitize=object-size" \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
   -DPALPA_SANITIZE=address,undefined -DPALPA_FUZZ=ON -DPALPA_BUILD_BENCH=OFF -DPALPA_WEB_TESTS=OFF \
   -DPALPA_WERROR="$werror" >/dev/null
 if [[ "$mode" == --fuzz-only ]]; then
