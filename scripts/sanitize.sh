@@ -139,11 +139,11 @@ fuzz_one() {
   # lines) for `plateau` seconds is stopped early (SIGINT: it prints its
   # final statistics and exits 72, taken as a pass below; a crash found
   # before that is still its artifact).
-  # In stop 22's fresh-clone run (session 12) three of the six found nothing new after their first
-  # seconds (fuzz_igtl_message 0 new inputs in 11.9 M executions,
-  # fuzz_rdt_record 0 in 23.3 M, fuzz_fault_spec 1 in 1.4 M), while the
-  # console, MetaImage and scenario harnesses still found some in their
-  # last seconds.
+  # In stop 22's fresh-clone run (session 12) three of the six found
+  # nothing new after their first seconds (fuzz_igtl_message 0 new inputs in
+  # 11.9 M executions, fuzz_rdt_record 0 in 23.3 M, fuzz_fault_spec 1 in
+  # 1.4 M), while the console, MetaImage and scenario harnesses still found
+  # some in their last seconds.
   while kill -0 "$pid" 2>/dev/null; do
     sleep 1
     now="$(grep -cE '^#[0-9]+[[:space:]]+NEW ' "$run/log" || true)"
