@@ -30,9 +30,30 @@ const test::RfPair& full_pair() {
   return pair;
 }
 
+/// The same pair with the deeper half of the post frame replaced by unrelated
+/// speckle (what motion decorrelation or noise at depth leave): those windows
+/// find no peak, and their search is what costs (estimator.hpp, the seeds).
+const test::RfPair& half_decorrelated_pair() {
+  static const test::RfPair pair = [] {
+    test::RfPair p = full_pair();
+    test::SyntheticParams other;
+    other.lines = p.post.lines;
+    other.samples = p.post.samples;
+    other.scatterers_per_sample = 0.5;
+    other.seed = 99;
+    const test::RfPair noise = test::make_pair(other, test::uniform_strain(0.0));
+    for (int u = 0; u < p.post.lines; ++u) {
+      for (int v = p.post.samples / 2; v < p.post.samples; ++v) {
+        p.post.at(u, v) = noise.post.at(u, v);
+      }
+    }
+    return p;
+  }();
+  return pair;
+}
+
 void run(benchmark::State& state, const Region* roi, bool two_pass, double prestretch,
-         Method method = Method::plain) {
-  const auto& pair = full_pair();
+         Method method = Method::plain, const test::RfPair& pair = full_pair()) {
   EstimatorParams p;
   p.method = method;
   Workspace ws(p, pair.pre.geometry, pair.pre.lines, pair.pre.samples);
@@ -61,6 +82,9 @@ void BM_StrainFullFrameSinglePass(benchmark::State& state) {
 }
 void BM_StrainFullFramePrestretched(benchmark::State& state) {
   run(state, nullptr, false, 0.01);
+}
+void BM_StrainFullFrameHalfDecorrelated(benchmark::State& state) {
+  run(state, nullptr, false, 0.01, Method::plain, half_decorrelated_pair());
 }
 void BM_StrainRoi32x1000TwoPass(benchmark::State& state) {
   const Region roi{48, 32, 3000, 1000};
@@ -163,6 +187,7 @@ BENCHMARK(BM_BmodeStrainOverlay)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainFullFrameTwoPass)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainFullFrameSinglePass)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainFullFramePrestretched)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_StrainFullFrameHalfDecorrelated)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainRoi32x1000TwoPass)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_StrainRoi32x1000Prestretched)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RobustFullFrameTwoPass)->Unit(benchmark::kMillisecond);

@@ -271,6 +271,58 @@ TEST(Estimator, LowCorrelationIsInvalidNotSmoothed) {
   EXPECT_NEAR(rf.mean, 0.01, 0.0005);
 }
 
+// Below a decorrelated band the peak is found again even where the lag jumped
+// out of the guided search's reach from the last valid window above (a slip of
+// 30 samples hidden in the band: the guided block and its 4 re-centrings reach
+// 3 + 16 lags). A line that lost its peak seeds from that last valid lag for
+// at most K - 1 windows, then searches wide again (estimator.hpp), so the
+// strain is back within about one strain kernel below the band. Seeding from
+// the stale lag for ever would leave every line invalid below the band.
+TEST(Estimator, BelowADecorrelatedBandALagJumpIsFoundAgainWithinAKernel) {
+  SyntheticParams sp;
+  sp.seed = 8;
+  constexpr double kStrain = 0.01;
+  constexpr double kSlip = 30.0; // samples, post - pre, below the band
+  constexpr int kBandLo = 900;
+  constexpr int kBandHi = 1100;
+  auto pair = test::make_pair(
+      sp, [](int, double z) { return -kStrain * z + (z >= 0.5 * (kBandLo + kBandHi) ? kSlip : 0.0); });
+  SyntheticParams other = sp;
+  other.seed = 99;
+  const auto noise = test::make_pair(other, test::uniform_strain(0.0));
+  for (int u = 0; u < sp.lines; ++u) {
+    for (int v = kBandLo; v < kBandHi; ++v) {
+      pair.post.at(u, v) = noise.post.at(u, v);
+    }
+  }
+  const EstimatorParams p;
+  Workspace ws(p, pair.pre.geometry, pair.pre.lines, pair.pre.samples);
+  ASSERT_EQ(estimate(p, ws, pair.pre, pair.post, full_region(ws), kStrain), Status::ok);
+  const Grid& g = ws.grid();
+  // Windows from the band's end on: K - 1 stale seeds, then a wide search; the strain
+  // points whose kernel starts after that are valid again.
+  const double back = kBandHi + (g.kernel_windows + 1) * g.step_samples + g.window_samples +
+                      0.5 * (g.kernel_windows - 1) * g.step_samples;
+  const auto below = mask_of(ws.strain, [back](double, double v) { return v > back; });
+  const auto above = mask_of(ws.strain, [](double, double v) { return v < kBandLo - 200; });
+  const auto rb = region_stats(ws.strain.data, below);
+  const auto ra = region_stats(ws.strain.data, above);
+  std::printf(
+      "below the band (from sample %.0f): %zu valid, %zu invalid, mean %.5f; above: %zu valid, mean %.5f\n",
+      back, rb.count, rb.invalid, rb.mean, ra.count, ra.mean);
+  ASSERT_GT(rb.count + rb.invalid, 0u);
+  EXPECT_GE(static_cast<double>(rb.count), 0.98 * static_cast<double>(rb.count + rb.invalid));
+  EXPECT_NEAR(rb.mean, kStrain, 0.03 * kStrain);
+  EXPECT_NEAR(ra.mean, kStrain, 0.03 * kStrain);
+  // The displacement below the band carries the slip (samples, at the window's centre).
+  const io::FloatMap& d = ws.displacement_samples;
+  const int w = d.samples - 1;
+  const double z = d.offset[1] + w * d.spacing[1];
+  for (int u = 0; u < d.lines; ++u) {
+    EXPECT_NEAR(d.at(u, w), -kStrain * z + kSlip, 1.0) << "line " << u;
+  }
+}
+
 TEST(Estimator, NoAllocationPerFrame) {
   SyntheticParams sp;
   sp.seed = 4;

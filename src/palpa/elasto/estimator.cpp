@@ -360,7 +360,9 @@ Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
     float* delta = nullptr;
     std::uint8_t* valid = nullptr;
     bool prev_valid = false; // previous window on this line valid
-    int prev_lag = 0;
+    bool any_valid = false;  // an earlier window on this line valid
+    int last_lag = 0;        // the peak lag of the last of them
+    int stale = 0;           // windows seeded from last_lag since a peak or a wide search
   };
   const int group = h == 0 ? kInterleave : 1;
 
@@ -379,14 +381,19 @@ Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
     PeakSearch& search = ln.search;
     const auto block = [&search, a](int l0, float* out) { return search.block(a, l0, out); };
     // --- Seed: previous window of this line, else same window of the previous line,
-    //     else the best lag of a wide search over [lo, hi].
+    //     else the last valid window above on this line (K - 1 windows in a row at
+    //     most), else the best lag of a wide search over [lo, hi] (estimator.hpp).
     int seed = 0;
     if (ln.prev_valid) {
-      seed = ln.prev_lag;
+      seed = ln.last_lag;
     } else if (!std::isnan(seed_line)) {
       seed = static_cast<int>(seed_line);
+    } else if (ln.any_valid && ln.stale < kk - 1) {
+      seed = ln.last_lag;
+      ++ln.stale;
     } else {
       seed = detail::wide_search(block, range, ws.wide_ncc.data());
+      ln.stale = 0;
     }
     // --- Guided search: an 8-lag block around the seed, re-centred on its maximum.
     float c[kLagBlock];
@@ -423,7 +430,9 @@ Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
     ln.valid[w] = 1;
     ws.prev_line_lag[idx(w)] = static_cast<float>(d_star);
     ln.prev_valid = true;
-    ln.prev_lag = d_star;
+    ln.any_valid = true;
+    ln.stale = 0;
+    ln.last_lag = d_star;
   };
 
   // --- Sub-sample peaks, displacement and strain of line r (of the ROI).
@@ -503,7 +512,9 @@ Status estimate(const EstimatorParams& p, Workspace& ws, const io::RfFrame& pre,
       ln.delta = ws.peak_delta.data() + win;
       ln.valid = ws.peak_valid.data() + win;
       ln.prev_valid = false;
-      ln.prev_lag = 0;
+      ln.any_valid = false;
+      ln.stale = 0;
+      ln.last_lag = 0;
     }
     for (int w = 0; w < n_win; ++w) {
       for (int i = 0; i < n_streams; ++i) {

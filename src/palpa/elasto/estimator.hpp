@@ -15,10 +15,16 @@
 /// where Sxy is the only dot product and Sy, Syy of the 8 lags of a block are
 /// running sums, O(1) per lag (ncc_kernel.hpp, 8 lags per call). The search is
 /// guided: a block of 8 lags centred on a seed (the previous window of the
-/// same line, else the same window of the previous line) is re-centred on its
-/// maximum until the maximum is bracketed (at most max_guided_steps times); a
-/// wide search over +-max_displacement is used only where no valid seed
-/// exists. The peak is refined by the chosen sub-sample interpolator
+/// same line, else the same window of the previous line, else the last valid
+/// window above on the same line) is re-centred on its maximum until the
+/// maximum is bracketed (at most max_guided_steps times); a wide search over
+/// +-max_displacement is used where a line has no valid window yet, and after
+/// K - 1 windows in a row seeded from that last valid one (the lag may have
+/// jumped out of the guided reach across a decorrelated patch: the peak is
+/// then found again within about one strain kernel). Without the last-valid
+/// seed every window of a decorrelated patch searched wide, 27 blocks instead
+/// of one or two (bench_elasto BM_StrainFullFrameHalfDecorrelated: 27.5 ms
+/// against 7.1 ms, the same valid fraction). The peak is refined by the chosen sub-sample interpolator
 /// (subsample.hpp). The displacement is d* + delta in samples (post position
 /// minus pre position, positive away from the probe); the confidence is
 /// rho(k, d*). Peaks with rho < min_correlation, or not bracketed, are invalid
