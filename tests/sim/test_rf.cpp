@@ -16,6 +16,7 @@
 #include <fftw3.h>
 
 #include "alloc_counter.hpp"
+#include "palpa/mechanics/fem.hpp"
 #include "palpa/sim/rf.hpp"
 #include "palpa/sim/scanner.hpp"
 
@@ -307,6 +308,92 @@ TEST(Rf, DeformationMovesDeepScatterersLessThanTheProbe) {
   std::printf("1 mm indentation: deep echoes move %.2f samples (rigid: %.2f)\n", lag, -full);
   EXPECT_LT(lag, -0.2 * full); // earlier echoes
   EXPECT_GT(lag, -0.8 * full);
+}
+
+/// Peak of the log-parabola through (-1, a), (0, b), (1, c): exact for a
+/// Gaussian sampled at unit spacing.
+double log_parabola_peak(double a, double b, double c) {
+  const double la = std::log(a);
+  const double lb = std::log(b);
+  const double lc = std::log(c);
+  return 0.5 * (la - lc) / (la - 2.0 * lb + lc);
+}
+
+// Point scatterers in a deformed phantom echo where the FEM's own bilinear
+// interpolation (mechanics::displacement_at, not the synthesis's float
+// kernel) puts them: range within 0.1 sample, angle within 0.01 line. Each
+// sits off the centre of its element (local coordinates (0.2, 0.8) ...), so
+// a mix-up of the element's nodes moves it.
+TEST(Rf, DeformedPointScatterersEchoWhereTheFemDisplacementPutsThem) {
+  const Scenario sc = small_scenario();
+  ContactSolution s;
+  solve_contact(sc.phantom, sc.probe, sc.fem, probe_at(0.0, 0.0), s);
+  const double d = 0.004;
+  const Eigen::Isometry3d ph_M_cp = probe_at(0.0, d);
+  Eigen::VectorXd u(s.mesh.dofs());
+  s.displacement(d, u);
+  const mechanics::Mesh& mesh = s.mesh;
+  const Eigen::Isometry3d& ph_M_pl = s.section.ph_M_pl;
+  const Eigen::Isometry3d cp_M_pl = ph_M_cp.inverse() * ph_M_pl;
+  const ProbeParams& pr = sc.probe;
+  const double samples_per_m = 2.0 * pr.sampling_frequency_hz / pr.sound_speed_m_per_s;
+  struct Point {
+    double x_m, y_m, ax, ay; // near (x, y) in the section, at local (ax, ay) of its element
+  };
+  const Point pts[] = {{-0.008, 0.010, 0.2, 0.8},
+                       {-0.003, 0.018, 0.8, 0.2},
+                       {0.003, 0.026, 0.3, 0.7},
+                       {0.008, 0.034, 0.7, 0.3}};
+  Scatterers list;
+  struct Expected {
+    double sample, line, moved_samples;
+  };
+  std::vector<Expected> want;
+  for (const Point& p : pts) {
+    const int ex = static_cast<int>(std::floor((p.x_m - mesh.x0_m) / mesh.hx()));
+    const int ey = static_cast<int>(std::floor(p.y_m / mesh.hy()));
+    const Eigen::Vector3d q(mesh.node_x(ex) + p.ax * mesh.hx(), mesh.node_y(ey) + p.ay * mesh.hy(), 0.0);
+    list.push_back(ph_M_pl * q, 1.0);
+    const Eigen::Vector2d uq = mechanics::displacement_at(mesh, u, q.x(), q.y());
+    const auto echo = [&](const Eigen::Vector3d& at_pl) {
+      const Eigen::Vector3d c = cp_M_pl * at_pl;
+      const double yc = c.y() + pr.radius_m;
+      return Expected{(std::hypot(c.x(), yc) - pr.radius_m) * samples_per_m,
+                      std::atan2(c.x(), yc) / pr.line_pitch_rad + 0.5 * (pr.lines - 1), 0.0};
+    };
+    Expected e = echo(q + Eigen::Vector3d(uq.x(), uq.y(), 0.0));
+    e.moved_samples = echo(q).sample - e.sample; // what the deformation moved it
+    want.push_back(e);
+  }
+  RfSimulator sim(sc);
+  sim.set_scatterers(list);
+  const io::RfFrame f = synth(sim, ph_M_cp, s);
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    const Expected& e = want[i];
+    const int k = static_cast<int>(std::lround(e.line));
+    const int v = static_cast<int>(std::lround(e.sample));
+    ASSERT_GT(k, 0);
+    ASSERT_LT(k + 1, f.lines);
+    std::vector<double> peak(3);
+    double sample = 0.0;
+    for (int dk = -1; dk <= 1; ++dk) {
+      const auto env = envelope(f.line(k + dk));
+      const auto at = std::max_element(env.begin() + (v - 20), env.begin() + (v + 21)) - env.begin();
+      const double off =
+          log_parabola_peak(env[static_cast<std::size_t>(at - 1)], env[static_cast<std::size_t>(at)],
+                            env[static_cast<std::size_t>(at + 1)]);
+      peak[static_cast<std::size_t>(dk + 1)] = peak_near(env, v, 20);
+      if (dk == 0) {
+        sample = static_cast<double>(at) + off;
+      }
+    }
+    const double line = k + log_parabola_peak(peak[0], peak[1], peak[2]);
+    std::printf(
+        "scatterer %zu: sample %.3f (FEM %.3f, moved %.2f by the deformation), line %.4f (FEM %.4f)\n", i,
+        sample, e.sample, e.moved_samples, line, e.line);
+    EXPECT_NEAR(sample, e.sample, 0.1) << "scatterer " << i;
+    EXPECT_NEAR(line, e.line, 0.01) << "scatterer " << i;
+  }
 }
 
 /// How closely the samples a(i) of one frame follow b(i), i < n: their

@@ -274,17 +274,57 @@ void add_noise_quantize(int samples, const float* __restrict y, const float* __r
 using detail::EchoParams;
 using detail::ToProbeParams;
 
+/// Shuffle of two 8-float vectors (indices 0-7 from a, 8-15 from b), by
+/// reference as swap_pairs.
+#if defined(__clang__)
+#define PALPA_SIM_SHUFFLE2(a, b, ...) __builtin_shufflevector(a, b, __VA_ARGS__)
+#else
+#define PALPA_SIM_SHUFFLE2(a, b, ...) __builtin_shuffle(a, b, Vec8i{__VA_ARGS__})
+#endif
+
+/// Rows r[0..8) -> columns: r[i][l] becomes r[l][i] (unpack, shuffle, then
+/// swap of 128-bit halves: the 8 x 8 float transpose of AVX).
+[[gnu::always_inline]] inline void transpose8(Vec8 (&r)[8]) noexcept {
+  Vec8 t[8];
+  for (int i = 0; i < 8; i += 2) {
+    t[i] = PALPA_SIM_SHUFFLE2(r[i], r[i + 1], 0, 8, 1, 9, 4, 12, 5, 13);
+    t[i + 1] = PALPA_SIM_SHUFFLE2(r[i], r[i + 1], 2, 10, 3, 11, 6, 14, 7, 15);
+  }
+  Vec8 s[8];
+  for (int i = 0; i < 8; i += 4) {
+    s[i] = PALPA_SIM_SHUFFLE2(t[i], t[i + 2], 0, 1, 8, 9, 4, 5, 12, 13);
+    s[i + 1] = PALPA_SIM_SHUFFLE2(t[i], t[i + 2], 2, 3, 10, 11, 6, 7, 14, 15);
+    s[i + 2] = PALPA_SIM_SHUFFLE2(t[i + 1], t[i + 3], 0, 1, 8, 9, 4, 5, 12, 13);
+    s[i + 3] = PALPA_SIM_SHUFFLE2(t[i + 1], t[i + 3], 2, 3, 10, 11, 6, 7, 14, 15);
+  }
+  for (int c = 0; c < 4; ++c) {
+    r[c] = PALPA_SIM_SHUFFLE2(s[c], s[c + 4], 0, 1, 2, 3, 8, 9, 10, 11);
+    r[c + 4] = PALPA_SIM_SHUFFLE2(s[c], s[c + 4], 4, 5, 6, 7, 12, 13, 14, 15);
+  }
+}
+#undef PALPA_SIM_SHUFFLE2
+
+/// Floats per element of the element-major displacement (RfSimulator::u_elem_f_):
+/// ux at nodes (0,0), (1,0), (0,1), (1,1), then uy at the same.
+constexpr int kElementFloats = 8;
+
 /// Scatterer j (phantom frame) -> section q = pl_M_ph p -> displaced
-/// q + u(q) (bilinear Q4 interpolation of the nodal FEM displacement `un`,
-/// in-plane, float) -> probe frame cp_M_pl (q + u). Branch-free (the rigid
-/// case passes a zero field) so that it vectorises with AVX2 gathers.
+/// q + u(q) (bilinear Q4 interpolation of the FEM displacement, in-plane,
+/// float) -> probe frame cp_M_pl (q + u). Pass 1 (branch-free, auto-vectorised):
+/// q, the element e and the local coordinates (ax, ay), q kept in t. Pass 2,
+/// 8 scatterers at a time: the 8 floats of each one's element (`uel`,
+/// element-major, one 32-byte load each) transposed into the 8 nodal values
+/// across the 8 scatterers, then the interpolation and cp_M_pl. GCC does not
+/// emit AVX gathers for its generic tuning, and the nodal-major field's 8
+/// emulated gathers of one float per scatterer were most of this kernel's
+/// time (perf: 20 % of the paper frame). The rigid case passes a zero field.
 PALPA_SIM_SIMD_CLONES
 void to_probe_frame(int m, const ToProbeParams& params, const float* __restrict sx,
-                    const float* __restrict sy, const float* __restrict sz, const float* __restrict un,
-                    float* __restrict tx, float* __restrict ty, float* __restrict tz) noexcept {
+                    const float* __restrict sy, const float* __restrict sz, const float* __restrict uel,
+                    int* __restrict elem, float* __restrict wax, float* __restrict way, float* __restrict tx,
+                    float* __restrict ty, float* __restrict tz) noexcept {
   const ToProbeParams p = params;
   const auto& a = p.pl_M_ph;
-  const auto& b = p.cp_M_pl;
   for (int j = 0; j < m; ++j) {
     const float qx = a[0][0] * sx[j] + a[0][1] * sy[j] + a[0][2] * sz[j] + a[0][3];
     const float qy = a[1][0] * sx[j] + a[1][1] * sy[j] + a[1][2] * sz[j] + a[1][3];
@@ -293,21 +333,48 @@ void to_probe_frame(int m, const ToProbeParams& params, const float* __restrict 
     const float fy = qy * p.inv_hy;
     const int ex = std::min(std::max(floor_int(fx), 0), p.nx - 1);
     const int ey = std::min(std::max(floor_int(fy), 0), p.ny - 1);
-    const float ax = std::min(std::max(fx - static_cast<float>(ex), 0.0f), 1.0f);
-    const float ay = std::min(std::max(fy - static_cast<float>(ey), 0.0f), 1.0f);
-    const int i00 = 2 * (ey * (p.nx + 1) + ex); // dof of ux at node (ex, ey)
-    const int i01 = i00 + 2 * (p.nx + 1);
-    const float w00 = (1 - ax) * (1 - ay);
-    const float w10 = ax * (1 - ay);
-    const float w01 = (1 - ax) * ay;
-    const float w11 = ax * ay;
-    const float ux = w00 * un[i00] + w10 * un[i00 + 2] + w01 * un[i01] + w11 * un[i01 + 2];
-    const float uy = w00 * un[i00 + 1] + w10 * un[i00 + 3] + w01 * un[i01 + 1] + w11 * un[i01 + 3];
-    const float dx = qx + ux;
-    const float dy = qy + uy;
-    tx[j] = b[0][0] * dx + b[0][1] * dy + b[0][2] * qz + b[0][3];
-    ty[j] = b[1][0] * dx + b[1][1] * dy + b[1][2] * qz + b[1][3];
-    tz[j] = b[2][0] * dx + b[2][1] * dy + b[2][2] * qz + b[2][3];
+    wax[j] = std::min(std::max(fx - static_cast<float>(ex), 0.0f), 1.0f);
+    way[j] = std::min(std::max(fy - static_cast<float>(ey), 0.0f), 1.0f);
+    elem[j] = kElementFloats * (ey * p.nx + ex);
+    tx[j] = qx;
+    ty[j] = qy;
+    tz[j] = qz;
+  }
+  const auto& b = p.cp_M_pl;
+  // The interpolation and the transform of one scatterer from its nodal values.
+  const auto place = [&b](auto qx, auto qy, auto qz, auto ax, auto ay, const auto* u, auto& ox, auto& oy,
+                          auto& oz) {
+    const auto w00 = (1 - ax) * (1 - ay);
+    const auto w10 = ax * (1 - ay);
+    const auto w01 = (1 - ax) * ay;
+    const auto w11 = ax * ay;
+    const auto dx = qx + (w00 * u[0] + w10 * u[1] + w01 * u[2] + w11 * u[3]);
+    const auto dy = qy + (w00 * u[4] + w10 * u[5] + w01 * u[6] + w11 * u[7]);
+    ox = b[0][0] * dx + b[0][1] * dy + b[0][2] * qz + b[0][3];
+    oy = b[1][0] * dx + b[1][1] * dy + b[1][2] * qz + b[1][3];
+    oz = b[2][0] * dx + b[2][1] * dy + b[2][2] * qz + b[2][3];
+  };
+  int j = 0;
+  for (; j + 8 <= m; j += 8) {
+    Vec8 u[8];
+    for (int l = 0; l < 8; ++l) {
+      std::memcpy(&u[l], uel + elem[j + l], sizeof u[l]);
+    }
+    transpose8(u);
+    Vec8 qx, qy, qz, ax, ay;
+    std::memcpy(&qx, tx + j, sizeof qx);
+    std::memcpy(&qy, ty + j, sizeof qy);
+    std::memcpy(&qz, tz + j, sizeof qz);
+    std::memcpy(&ax, wax + j, sizeof ax);
+    std::memcpy(&ay, way + j, sizeof ay);
+    Vec8 ox, oy, oz;
+    place(qx, qy, qz, ax, ay, u, ox, oy, oz);
+    std::memcpy(tx + j, &ox, sizeof ox);
+    std::memcpy(ty + j, &oy, sizeof oy);
+    std::memcpy(tz + j, &oz, sizeof oz);
+  }
+  for (; j < m; ++j) {
+    place(tx[j], ty[j], tz[j], wax[j], way[j], uel + elem[j], tx[j], ty[j], tz[j]);
   }
 }
 
@@ -803,10 +870,10 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   }
   parts_.resize(kRfParts);
   for (Part& w : parts_) {
-    for (auto* v : {&w.b_x, &w.b_y, &w.b_z, &w.b_are, &w.b_aim, &w.b_w0, &w.b_w1}) {
+    for (auto* v : {&w.b_x, &w.b_y, &w.b_z, &w.b_are, &w.b_aim, &w.b_w0, &w.b_w1, &w.b_ax, &w.b_ay}) {
       v->assign(block_, 0.0f);
     }
-    for (auto* v : {&w.b_col, &w.b_row, &w.b_grow}) {
+    for (auto* v : {&w.b_col, &w.b_row, &w.b_grow, &w.b_elem}) {
       v->assign(block_, 0);
     }
     w.touched_lo = bb_.bins; // nothing touched yet
@@ -839,6 +906,9 @@ RfSimulator::RfSimulator(const Scenario& sc) : sc_(sc) {
   const Mesh big = make_mesh(0.0, diag, sc_.phantom.size_m.y(), sc_.fem.element_size_m);
   u_nodes_ = Eigen::VectorXd::Zero(Eigen::Index{2} * (big.nx + 2) * (big.ny + 2));
   u_nodes_f_.assign(static_cast<std::size_t>(u_nodes_.size()), 0.0f);
+  u_elem_f_.assign(static_cast<std::size_t>(kElementFloats) * static_cast<std::size_t>(big.nx + 2) *
+                       static_cast<std::size_t>(big.ny + 2),
+                   0.0f);
   plan_field();
   pl0_M_ph_ = field_.ph_M_pl0.inverse();
   frame_runs_.assign(static_cast<std::size_t>(slots_) * static_cast<std::size_t>(kRangeBands) + 1, Run{});
@@ -950,11 +1020,12 @@ void RfSimulator::process(Part& w, float* grid, const float* sx, const float* sy
   const auto row_stride = 2 * static_cast<std::size_t>(bb_.bins);
   const SplatBlock blk{w.b_are.data(), w.b_aim.data(), w.b_w0.data(),  w.b_w1.data(),
                        w.b_col.data(), w.b_row.data(), w.b_grow.data()};
-  const float* un = u_nodes_f_.data();
+  const float* uel = u_elem_f_.data();
   for (std::size_t off = 0; off < count; off += block_) {
     const int m = static_cast<int>(std::min<std::size_t>(block_, count - off));
-    // Phase A (gathers): deformed scatterer in the probe frame.
-    to_probe_frame(m, to_probe_, sx + off, sy + off, sz + off, un, w.b_x.data(), w.b_y.data(), w.b_z.data());
+    // Phase A (element lookups): deformed scatterer in the probe frame.
+    to_probe_frame(m, to_probe_, sx + off, sy + off, sz + off, uel, w.b_elem.data(), w.b_ax.data(),
+                   w.b_ay.data(), w.b_x.data(), w.b_y.data(), w.b_z.data());
     // Phase B (element-wise, auto-vectorised): echo bin, phase, grid row,
     // weights, and the bins the block's echoes reach.
     BinRange touched{w.touched_lo, w.touched_hi};
@@ -1081,6 +1152,22 @@ bool RfSimulator::prepare_frame(const ContactSolution& solution, const Eigen::Is
   const int ny = deform ? solution.mesh.ny : 1;
   if (!deform) {
     std::fill(u_nodes_f_.begin(), u_nodes_f_.begin() + 8, 0.0f);
+  }
+  // The field element-major (to_probe_frame): element (ex, ey)'s four nodes'
+  // ux, then their uy, from the nodal dofs (ux, uy interleaved, node (ex, ey)
+  // at 2 (ey (nx + 1) + ex)).
+  for (int ey = 0; ey < ny; ++ey) {
+    for (int ex = 0; ex < nx; ++ex) {
+      const auto i00 = static_cast<std::size_t>(2 * (ey * (nx + 1) + ex));
+      const std::size_t i01 = i00 + 2 * static_cast<std::size_t>(nx + 1);
+      float* e = u_elem_f_.data() +
+                 static_cast<std::size_t>(kElementFloats) * static_cast<std::size_t>(ey * nx + ex);
+      const std::size_t node[4] = {i00, i00 + 2, i01, i01 + 2};
+      for (int c = 0; c < 4; ++c) {
+        e[c] = u_nodes_f_[node[c]];
+        e[4 + c] = u_nodes_f_[node[c] + 1];
+      }
+    }
   }
   const auto phase_per_sample =
       static_cast<float>(two_pi * rf.center_frequency_hz / pr.sampling_frequency_hz); // ω0

@@ -355,6 +355,8 @@ private:
     std::vector<float> b_w0, b_w1;    ///< block: weights of grid rows m0, m0 + 1
     std::vector<int> b_col, b_row;    ///< block: first baseband bin, table row
     std::vector<int> b_grow;          ///< block: grid row m0 (-1: outside the image)
+    std::vector<int> b_elem;          ///< block: first float of the scatterer's FEM element in u_elem_f_
+    std::vector<float> b_ax, b_ay;    ///< block: its local coordinates in the element, [0, 1]
     std::vector<float> lateral;       ///< one line's lateral sum, complex interleaved
     std::vector<float> beta_re;       ///< one line's β, deinterleaved
     std::vector<float> beta_im;
@@ -392,7 +394,8 @@ private:
   std::vector<float> noise_table_;
   std::vector<float> noise_sigma_; ///< per sample, counts
   Eigen::VectorXd u_nodes_;        ///< FEM nodal displacement workspace (max mesh)
-  std::vector<float> u_nodes_f_;   ///< the same in float, for the scatterer kernel
+  std::vector<float> u_nodes_f_;   ///< the same in float
+  std::vector<float> u_elem_f_;    ///< the same element-major, 8 floats per element (rf.cpp to_probe_frame)
   std::uint64_t rng_state_ = 0;
 };
 
