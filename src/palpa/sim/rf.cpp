@@ -1158,7 +1158,8 @@ bool RfSimulator::prepare_frame(const ContactSolution& solution, const Eigen::Is
   // at 2 (ey (nx + 1) + ex)).
   for (int ey = 0; ey < ny; ++ey) {
     for (int ex = 0; ex < nx; ++ex) {
-      const auto i00 = static_cast<std::size_t>(2 * (ey * (nx + 1) + ex));
+      const std::size_t i00 = 2 * (static_cast<std::size_t>(ey) * static_cast<std::size_t>(nx + 1) +
+                                   static_cast<std::size_t>(ex));
       const std::size_t i01 = i00 + 2 * static_cast<std::size_t>(nx + 1);
       float* e = u_elem_f_.data() +
                  static_cast<std::size_t>(kElementFloats) * static_cast<std::size_t>(ey * nx + ex);
