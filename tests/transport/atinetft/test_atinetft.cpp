@@ -240,7 +240,8 @@ TEST(AtiNetFt, StreamsScaledWrenchesAndReportsStatusStaleBadAndLostRecords) {
   ASSERT_TRUE(sensor_side.receive(r, 2000));
   EXPECT_EQ(r.header, 0x1234);
   EXPECT_EQ(r.command, 0x0002);
-  EXPECT_GE(s.stats().requests, 2u);
+  // Counted once sent (sensor.cpp): the datagram can arrive here first.
+  EXPECT_TRUE(wait_until([&] { return s.stats().requests >= 2u; })) << s.stats().requests;
 
   s.deactivate();
   ASSERT_TRUE(sensor_side.receive(r));
