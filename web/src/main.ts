@@ -86,7 +86,7 @@ net.onmessage = (ev: MessageEvent<FromWorker>) => {
       // an animation frame, which replaces it if it was not drawn yet (newest
       // only, never queued). Acknowledged when drawn instead, the next image
       // waited for an ack, a worker message and the next animation frame: half
-      // the animation-frame rate at best (14 of 40 frames/s drawn here).
+      // the animation-frame rate at best.
       toNet({ op: 'ack', kind: m.kind });
       if (m.kind !== 'bmode_fan') lastRaw.set(m.kind, m.buf);
       pendingRaw.set(m.kind, m.buf);

@@ -341,9 +341,11 @@ void to_probe_frame(int m, const ToProbeParams& params, const float* __restrict 
     tz[j] = qz;
   }
   const auto& b = p.cp_M_pl;
-  // The interpolation and the transform of one scatterer from its nodal values.
-  const auto place = [&b](auto qx, auto qy, auto qz, auto ax, auto ay, const auto* u, auto& ox, auto& oy,
-                          auto& oz) {
+  // The interpolation and the transform of one scatterer (or 8) from its nodal
+  // values. By reference: clang's baseline build has no AVX, and an 8-float
+  // vector by value would change the ABI (-Wpsabi, as swap_pairs).
+  const auto place = [&b](const auto& qx, const auto& qy, const auto& qz, const auto& ax, const auto& ay,
+                          const auto* u, auto& ox, auto& oy, auto& oz) {
     const auto w00 = (1 - ax) * (1 - ay);
     const auto w10 = ax * (1 - ay);
     const auto w01 = (1 - ax) * ay;
@@ -374,7 +376,10 @@ void to_probe_frame(int m, const ToProbeParams& params, const float* __restrict 
     std::memcpy(tz + j, &oz, sizeof oz);
   }
   for (; j < m; ++j) {
-    place(tx[j], ty[j], tz[j], wax[j], way[j], uel + elem[j], tx[j], ty[j], tz[j]);
+    const float qx = tx[j];
+    const float qy = ty[j];
+    const float qz = tz[j];
+    place(qx, qy, qz, wax[j], way[j], uel + elem[j], tx[j], ty[j], tz[j]);
   }
 }
 
