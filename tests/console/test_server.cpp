@@ -272,6 +272,11 @@ TEST(ConsoleServer, TelemetryAndTheNewestImagesReachEveryViewer) {
   Fixture f;
   Client a(f.server->port());
   Client b(f.server->port());
+  // Both registered (the hello comes with it) before anything is published: a
+  // poll between a client's handshake and its registration sent the telemetry
+  // to the other one only, and this client then waited for ever (under ASan).
+  (void)a.of_type("hello");
+  (void)b.of_type("hello");
   console::TelemetrySnapshot s;
   s.t_s = 12.5;
   s.mode = "teleoperation";
