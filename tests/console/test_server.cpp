@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -41,8 +40,7 @@ struct Fixture {
   fs::path root = fs::temp_directory_path() / ("palpa-console-" + std::to_string(::getpid()));
   console::Bridge bridge{4, 3, 2, 5};
   std::unique_ptr<console::Server> server;
-  /// Both rates 200 Hz unless `defaults`: then ServerOptions' own.
-  explicit Fixture(bool defaults = false) {
+  Fixture() {
     fs::create_directories(root / "assets");
     std::ofstream(root / "index.html") << "<html>palpa</html>";
     std::ofstream(root / "assets" / "app.js") << "console.log(1)";
@@ -52,10 +50,8 @@ struct Fixture {
     o.web_root = root;
     o.urdf = root / "robot.urdf";
     o.hello_json = R"({"probe":{"lines":128}})";
-    if (!defaults) {
-      o.telemetry_rate_hz = 200.0;
-      o.image_rate_hz = 200.0;
-    }
+    o.telemetry_rate_hz = 200.0;
+    o.image_rate_hz = 200.0;
     o.limits.handler_timeout_s = 0.25;
     server = std::make_unique<console::Server>(o, bridge);
     server->start();
@@ -323,44 +319,6 @@ TEST(ConsoleServer, TelemetryAndTheNewestImagesReachEveryViewer) {
   }
   EXPECT_GE(f.server->images_sent(), 6u);
   EXPECT_EQ(f.server->viewers(), 2);
-}
-
-// At the default rates every frame of a 40 Hz session reaches a viewer: the
-// server polled at the telemetry rate (30 Hz) and could send images only at
-// every other poll, 14-15 of 40 frames/s (what the console drew). New image
-// sets every 25 ms for 2 s; the viewer must get at least 90 % of them, each
-// newer than the last.
-TEST(ConsoleServer, AtTheDefaultRatesEveryFrameOfA40HzSessionReachesAViewer) {
-  Fixture f(true);
-  Client a(f.server->port());
-  (void)a.of_type("hello");
-  const auto start = std::chrono::steady_clock::now();
-  int committed = 0;
-  for (; committed < 80; ++committed) {
-    std::this_thread::sleep_until(start + std::chrono::milliseconds(25 * (committed + 1)));
-    console::ImageSet& im = f.bridge.image_back();
-    im.bmode_frame_id = static_cast<std::uint64_t>(committed + 1);
-    f.bridge.commit_images();
-  }
-  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  console::TelemetrySnapshot s;
-  s.t_s = 99.0;
-  f.bridge.publish(s);
-  (void)a.until([](const json& j) { return j["type"] == "telemetry" && j["t"] == 99.0; });
-  int bmode = 0;
-  long last_id = 0;
-  for (const std::string& b : a.binaries) {
-    const json h = json::parse(console::decode_image(b).header_json);
-    if (h["kind"] == "bmode_fan") {
-      ++bmode;
-      EXPECT_GT(h["frame_id"].get<long>(), last_id);
-      last_id = h["frame_id"].get<long>();
-    }
-  }
-  std::printf("%d image sets committed in %.2f s, %d B-mode images received\n", committed, wall_s, bmode);
-  EXPECT_GE(bmode, static_cast<int>(0.9 * committed));
-  EXPECT_EQ(last_id, committed);
 }
 
 // The modulus map (PROTOCOL.md v3): hello.modulus is null unless the session

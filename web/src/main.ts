@@ -42,9 +42,7 @@ const fps = { frames: 0, total: 0, since: performance.now(), value: 0, latency: 
 let telArrival = 0; // performance.now() when the last telemetry came
 
 interface DecodedImage { header: ImageHeader; rgba: Uint8ClampedArray }
-/** Newest undecoded image per kind, as the worker handed it on: decoded only when an animation frame draws it. */
-const pendingRaw = new Map<ImageKind2, ArrayBuffer>();
-/** Decoded images waiting for the next animation frame (a style change re-colours the last strain images into it). */
+/** Newest decoded image per kind, waiting for the next animation frame (the worker sends the next one only after it is drawn). */
 const ready = new Map<ImageKind2, DecodedImage>();
 const lastRaw = new Map<ImageKind2, ArrayBuffer>(); // the newest strain images, re-coloured on a style change
 /** Grey or colour map → RGBA, on the page's thread (the network worker stays free for the handler stream). */
@@ -82,14 +80,13 @@ net.onmessage = (ev: MessageEvent<FromWorker>) => {
       onText(m.text);
       break;
     case 'raw':
-      // Taken at once: the worker may hand on the next one while this waits for
-      // an animation frame, which replaces it if it was not drawn yet (newest
-      // only, never queued). Acknowledged when drawn instead, the next image
-      // waited for an ack, a worker message and the next animation frame: half
-      // the animation-frame rate at best.
-      toNet({ op: 'ack', kind: m.kind });
       if (m.kind !== 'bmode_fan') lastRaw.set(m.kind, m.buf);
-      pendingRaw.set(m.kind, m.buf);
+      try {
+        ready.set(m.kind, decodeImage(m.buf));
+      } catch (e) {
+        log('err', `image dropped: ${e instanceof Error ? e.message : String(e)}`);
+        toNet({ op: 'ack', kind: m.kind });
+      }
       break;
     case 'error':
       log('err', m.message);
@@ -699,17 +696,11 @@ let lastPlot = 0;
 let last3d = 0;
 function frame(now: number): void {
   const take = (k: ImageKind2): DecodedImage | null => {
-    const buf = pendingRaw.get(k);
-    if (buf) {
-      pendingRaw.delete(k);
-      try {
-        ready.set(k, decodeImage(buf));
-      } catch (e) {
-        log('err', `image dropped: ${e instanceof Error ? e.message : String(e)}`);
-      }
-    }
     const v = ready.get(k) ?? null;
-    if (v) ready.delete(k);
+    if (v) {
+      ready.delete(k);
+      toNet({ op: 'ack', kind: k }); // the worker may send the next one
+    }
     return v;
   };
   const b = take('bmode_fan');

@@ -472,7 +472,7 @@ void Server::Impl::poll() {
     }
   }
   const auto now = std::chrono::steady_clock::now();
-  if (now - last_images >= std::chrono::duration<double>(0.75 / opt.image_rate_hz) &&
+  if (now - last_images >= std::chrono::duration<double>(1.0 / opt.image_rate_hz) &&
       bridge.images(img, img_seq)) {
     last_images = now;
     img_seq = img.seq;
@@ -523,12 +523,8 @@ void Server::Impl::poll() {
 }
 
 void Server::Impl::schedule() {
-  // Twice the larger rate (ServerOptions::image_rate_hz). Polled at the
-  // telemetry rate (30 Hz), images could go out only at every other poll
-  // once the image period was shorter than two polls: 14 B-mode frames/s
-  // reached the page of a 40 Hz session.
   timer.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-      std::chrono::duration<double>(0.5 / std::max(opt.telemetry_rate_hz, opt.image_rate_hz))));
+      std::chrono::duration<double>(1.0 / opt.telemetry_rate_hz)));
   timer.async_wait([this](error_code ec) {
     if (ec) {
       return;
