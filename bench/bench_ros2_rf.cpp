@@ -16,6 +16,9 @@
 //   consumer_missed (sent - frames latest() returned), faults,
 //   first_unseen / last_unseen: the numbers of the first and the last frame
 //     latest() never returned (-1: none),
+//   first_seen: the number of the first frame latest() returned,
+//   frames_lost_in_session: frames after first_seen the scanner never took
+//     (frames_lost less the ones before the reliable session started),
 //   latency_p50_ms / latency_p99_ms / latency_max_ms: from the header stamp
 //     (CLOCK_REALTIME just before the peer's write(), which serialises) to
 //     latest() returning the frame;
@@ -261,7 +264,17 @@ void BM_Ros2RfStream(benchmark::State& state) {
         first_unseen = first_unseen < 0 ? last_unseen : first_unseen;
       }
     }
+    // The first frame latest() returned: a reliable session with Cyclone
+    // starts at the writer's first heartbeat it processes (README, "RF
+    // frames over DDS"), so frames written before it may never arrive;
+    // frames_lost_in_session counts only those lost after it.
+    const auto seen = std::find_if(got_s.begin(), got_s.end(), [](double t) { return t > 0.0; });
+    const int first_seen = seen == got_s.end() ? -1 : static_cast<int>(seen - got_s.begin());
     state.counters["first_unseen"] = first_unseen;
+    state.counters["first_seen"] = first_seen;
+    state.counters["frames_lost_in_session"] =
+        first_seen < 0 ? static_cast<double>(frames)
+                       : std::max(0.0, static_cast<double>(frames - first_seen) - static_cast<double>(stats.frames));
     state.counters["last_unseen"] = last_unseen;
     state.counters["after_send_p50_ms"] = quantile(after_send_ms, 0.5);
     state.counters["after_send_p99_ms"] = quantile(after_send_ms, 0.99);
