@@ -273,8 +273,9 @@ void BM_Ros2RfStream(benchmark::State& state) {
     state.counters["first_unseen"] = first_unseen;
     state.counters["first_seen"] = first_seen;
     state.counters["frames_lost_in_session"] =
-        first_seen < 0 ? static_cast<double>(frames)
-                       : std::max(0.0, static_cast<double>(frames - first_seen) - static_cast<double>(stats.frames));
+        first_seen < 0
+            ? static_cast<double>(frames)
+            : std::max(0.0, static_cast<double>(frames - first_seen) - static_cast<double>(stats.frames));
     state.counters["last_unseen"] = last_unseen;
     state.counters["after_send_p50_ms"] = quantile(after_send_ms, 0.5);
     state.counters["after_send_p99_ms"] = quantile(after_send_ms, 0.99);

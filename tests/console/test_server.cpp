@@ -411,3 +411,21 @@ TEST(ConsoleServer, TheModulusMapIsSentOncePerMapOnlyWhenThereIsOne) {
   EXPECT_EQ(json::parse(console::decode_image(b.binaries[0]).header_json)["kind"], "modulus_map");
   EXPECT_EQ(json::parse(console::decode_image(b.binaries[0]).header_json)["frame_id"], 77);
 }
+
+// The tests' client fails a read that gets nothing in its timeout instead of
+// waiting for ctest's (a lost message used to hang a test for 10 min).
+TEST(ConsoleServer, TheTestClientsReadThrowsWhenNothingComesInItsTimeout) {
+  Fixture f;
+  Client a(f.server->port(), 0.3);
+  (void)a.of_type("hello");
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    (void)a.of_type("telemetry"); // nothing is published
+    FAIL() << "a read returned with nothing sent";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("within 0.3"), std::string::npos) << e.what();
+  }
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_GE(waited, 0.29);
+  EXPECT_LT(waited, 5.0);
+}
