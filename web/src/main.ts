@@ -41,18 +41,30 @@ let localRoi: (UV & { until: number }) | null = null;
 const fps = { frames: 0, total: 0, since: performance.now(), value: 0, latency: NaN };
 let telArrival = 0; // performance.now() when the last telemetry came
 
-interface DecodedImage { header: ImageHeader; rgba: Uint8ClampedArray }
+interface DecodedImage { header: ImageHeader; image: ImageData }
 /** Newest decoded image per kind, waiting for the next animation frame (the worker sends the next one only after it is drawn). */
 const ready = new Map<ImageKind2, DecodedImage>();
 const lastRaw = new Map<ImageKind2, ArrayBuffer>(); // the newest strain images, re-coloured on a style change
+/**
+ * One RGBA buffer per image kind, reused: a kind has one decoded image at a
+ * time (the newest replaces the one waiting in `ready`), and putImageData
+ * copies it. A fresh 0.8 MB array per frame cost 3.0 ms in Chromium (page
+ * faults and zeroing; the conversion itself 0.3 ms).
+ */
+const rgbaOf = new Map<ImageKind2, ImageData>();
 /** Grey or colour map → RGBA, on the page's thread (the network worker stays free for the handler stream). */
 function decodeImage(buf: ArrayBuffer): DecodedImage {
   const { header, pixels } = parseImage(buf);
-  const rgba = new Uint8ClampedArray(pixels.length * 4);
+  let image = rgbaOf.get(header.kind);
+  if (!image || image.width !== header.width || image.height !== header.height) {
+    image = new ImageData(header.width, header.height);
+    rgbaOf.set(header.kind, image);
+  }
+  const rgba = image.data;
   if (header.kind === 'bmode_fan') greyToRgba(pixels, rgba);
   else if (header.kind === 'modulus_map') colourise(pixels, buildModulusLut(header.modulus_min_kPa!, header.modulus_max_kPa!, DEFAULT_MODULUS_STYLE), rgba);
   else colourise(pixels, buildLut(header.strain_min!, header.strain_max!, style), rgba);
-  return { header, rgba };
+  return { header, image };
 }
 function recolour(): void {
   for (const [k, b] of lastRaw) if (k !== 'modulus_map' && !ready.has(k)) ready.set(k, decodeImage(b));
@@ -689,7 +701,7 @@ function blit(canvasId: string, img: DecodedImage): void {
     c.width = img.header.width;
     c.height = img.header.height;
   }
-  c.getContext('2d')!.putImageData(new ImageData(img.rgba as Uint8ClampedArray<ArrayBuffer>, img.header.width, img.header.height), 0, 0);
+  c.getContext('2d')!.putImageData(img.image, 0, 0);
 }
 
 let lastPlot = 0;
