@@ -107,6 +107,7 @@ void BM_RfFramePaper(benchmark::State& state) {
     benchmark::DoNotOptimize(ok);
     benchmark::DoNotOptimize(frame.data.data());
   }
+  state.counters["cells_realised"] = static_cast<double>(sim.cells_realised());
   state.counters["scatterers"] = static_cast<double>(sim.last_frame_scatterers());
 }
 BENCHMARK(BM_RfFramePaper)->Unit(benchmark::kMillisecond);
