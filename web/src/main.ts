@@ -704,8 +704,7 @@ function blit(canvasId: string, img: DecodedImage): void {
   c.getContext('2d')!.putImageData(img.image, 0, 0);
 }
 
-let lastPlot = 0;
-let last3d = 0;
+let lastSlow = 0;
 function frame(now: number): void {
   const take = (k: ImageKind2): DecodedImage | null => {
     const v = ready.get(k) ?? null;
@@ -745,19 +744,20 @@ function frame(now: number): void {
     fps.since = now;
     statusDirty = true;
   }
-  if (now - lastPlot > 100) {
-    lastPlot = now;
+  if (now - lastSlow > 100) {
+    // The plots, the status bar and the 3D view at 10 Hz, all in the same
+    // animation frame: every frame that changes anything costs Chromium a
+    // paint, a commit and, without a GPU, a software composite of the page,
+    // whatever changed (status at the 30 Hz telemetry and the 3D view at
+    // 15 Hz, each in its own frames, made 37 composites/s beside 14 images/s
+    // here). 10 Hz is plenty for text and for an arm moving a few cm/s.
+    lastSlow = now;
     forcePlot.redraw();
     hapticPlot.redraw();
-  }
-  if (statusDirty) renderStatus();
-  drawRoi();
-  if (now - last3d > 66) {
-    // 15 Hz is plenty for an arm moving a few cm/s, and software WebGL (no
-    // GPU) at 60 Hz would take the CPU the handler stream needs.
-    last3d = now;
+    if (statusDirty) renderStatus();
     robotView?.render();
   }
+  drawRoi();
   requestAnimationFrame(frame);
 }
 requestAnimationFrame(frame);
