@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -40,7 +41,8 @@ struct Fixture {
   fs::path root = fs::temp_directory_path() / ("palpa-console-" + std::to_string(::getpid()));
   console::Bridge bridge{4, 3, 2, 5};
   std::unique_ptr<console::Server> server;
-  Fixture() {
+  /// Both rates 200 Hz unless `defaults`: then ServerOptions' own.
+  explicit Fixture(bool defaults = false) {
     fs::create_directories(root / "assets");
     std::ofstream(root / "index.html") << "<html>palpa</html>";
     std::ofstream(root / "assets" / "app.js") << "console.log(1)";
@@ -50,8 +52,10 @@ struct Fixture {
     o.web_root = root;
     o.urdf = root / "robot.urdf";
     o.hello_json = R"({"probe":{"lines":128}})";
-    o.telemetry_rate_hz = 200.0;
-    o.image_rate_hz = 200.0;
+    if (!defaults) {
+      o.telemetry_rate_hz = 200.0;
+      o.image_rate_hz = 200.0;
+    }
     o.limits.handler_timeout_s = 0.25;
     server = std::make_unique<console::Server>(o, bridge);
     server->start();
@@ -321,6 +325,97 @@ TEST(ConsoleServer, TelemetryAndTheNewestImagesReachEveryViewer) {
   EXPECT_EQ(f.server->viewers(), 2);
 }
 
+// At the default rates every frame of a 40 Hz session reaches a viewer: the
+// server polled at the telemetry rate (30 Hz) and could send images only at
+// every other poll, 14-15 of 40 frames/s (what the console drew). New image
+// sets every 25 ms for 2 s; the viewer must get at least 90 % of them, each
+// newer than the last.
+TEST(ConsoleServer, AtTheDefaultRatesEveryFrameOfA40HzSessionReachesAViewer) {
+  Fixture f(true);
+  Client a(f.server->port());
+  (void)a.of_type("hello");
+  const auto start = std::chrono::steady_clock::now();
+  int committed = 0;
+  for (; committed < 80; ++committed) {
+    std::this_thread::sleep_until(start + std::chrono::milliseconds(25 * (committed + 1)));
+    console::ImageSet& im = f.bridge.image_back();
+    im.bmode_frame_id = static_cast<std::uint64_t>(committed + 1);
+    f.bridge.commit_images();
+  }
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  console::TelemetrySnapshot s;
+  s.t_s = 99.0;
+  f.bridge.publish(s);
+  (void)a.until([](const json& j) { return j["type"] == "telemetry" && j["t"] == 99.0; });
+  int bmode = 0;
+  long last_id = 0;
+  for (const std::string& b : a.binaries) {
+    const json h = json::parse(console::decode_image(b).header_json);
+    if (h["kind"] == "bmode_fan") {
+      ++bmode;
+      EXPECT_GT(h["frame_id"].get<long>(), last_id);
+      last_id = h["frame_id"].get<long>();
+    }
+  }
+  std::printf("%d image sets committed in %.2f s, %d B-mode images received\n", committed, wall_s, bmode);
+  EXPECT_GE(bmode, static_cast<int>(0.9 * committed));
+  EXPECT_EQ(last_id, committed);
+}
+
+// Flow control (PROTOCOL.md v4 `image_ack`): a viewer that acknowledges its
+// images gets the next one of a kind only after acknowledging the last one,
+// then the newest; a viewer that never acknowledges gets every set as
+// before; the acknowledgement needs no control; a wrong kind is named.
+TEST(ConsoleServer, AViewerThatAcknowledgesImagesGetsTheNextOfAKindOnlyAfterItsAck) {
+  Fixture f;
+  Client a(f.server->port());
+  Client b(f.server->port());
+  (void)a.of_type("hello");
+  (void)b.of_type("hello");
+  a.send(R"({"type":"image_ack","kind":"bmode_fan"})"); // from a viewer without control
+  const auto ids = [](const Client& c) {
+    std::vector<long> out;
+    for (const auto& m : c.binaries) {
+      const json h = json::parse(console::decode_image(m).header_json);
+      if (h["kind"] == "bmode_fan") {
+        out.push_back(h["frame_id"].get<long>());
+      }
+    }
+    return out;
+  };
+  double t = 0.0;
+  const auto sync = [&](std::initializer_list<Client*> cs) {    // every image sent by now has arrived
+    std::this_thread::sleep_for(std::chrono::milliseconds(50)); // the server polls at 200 Hz
+    console::TelemetrySnapshot s;
+    s.t_s = (t += 1.0);
+    f.bridge.publish(s);
+    for (Client* c : cs) {
+      (void)c->until([&](const json& j) { return j["type"] == "telemetry" && j["t"] == t; });
+    }
+  };
+  const auto commit = [&](int id) {
+    console::ImageSet& im = f.bridge.image_back();
+    im.bmode_frame_id = static_cast<std::uint64_t>(id);
+    f.bridge.commit_images();
+    sync({&a, &b});
+  };
+  commit(1);
+  EXPECT_EQ(ids(a), (std::vector<long>{1}));
+  for (int id = 2; id <= 5; ++id) {
+    commit(id); // not acknowledged: held, the newest replacing the older
+  }
+  EXPECT_EQ(ids(a), (std::vector<long>{1}));
+  EXPECT_EQ(ids(b), (std::vector<long>{1, 2, 3, 4, 5}));
+  a.send(R"({"type":"image_ack","kind":"bmode_fan"})");
+  sync({&a});
+  EXPECT_EQ(ids(a), (std::vector<long>{1, 5})); // at once, the newest
+  a.send(R"({"type":"image_ack","kind":"thumbnail"})");
+  const json e = a.of_type("error");
+  EXPECT_NE(e["message"].get<std::string>().find("\"thumbnail\""), std::string::npos) << e.dump();
+  EXPECT_NE(e["message"].get<std::string>().find("bmode_fan, strain_fan"), std::string::npos) << e.dump();
+}
+
 // The modulus map (PROTOCOL.md v3): hello.modulus is null unless the session
 // says the stage is on; no modulus_map image while the bridge has none (the
 // stage off, or no map yet); a map is sent once per new map with its kPa
@@ -329,7 +424,7 @@ TEST(ConsoleServer, TheModulusMapIsSentOncePerMapOnlyWhenThereIsOne) {
   Fixture f;
   Client a(f.server->port());
   const json hello = a.of_type("hello");
-  EXPECT_EQ(hello["protocol"], 3);
+  EXPECT_EQ(hello["protocol"], 4);
   ASSERT_TRUE(hello.contains("modulus"));
   EXPECT_TRUE(hello["modulus"].is_null());
   const auto kinds = [](const Client& c) {

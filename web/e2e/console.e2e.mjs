@@ -190,8 +190,18 @@ async function main() {
   };
   viewer = new WebSocket(wsUrl);
   viewer.binaryType = 'arraybuffer';
+  let imagesAcked = false;
   viewer.on('message', (data, isBinary) => {
-    if (isBinary) return;
+    if (isBinary) {
+      // This viewer draws no images: one acknowledgement of each kind puts it under the
+      // server's flow control (PROTOCOL.md image_ack), so it gets one image of each kind
+      // and no more instead of every set at the RF rate beside the page.
+      if (!imagesAcked) {
+        imagesAcked = true;
+        for (const kind of ['bmode_fan', 'strain_fan', 'strain_map', 'modulus_map']) viewer.send(JSON.stringify({ type: 'image_ack', kind }));
+      }
+      return;
+    }
     const m = JSON.parse(data.toString());
     if (m.type === 'hello') hello = m;
     if (m.type === 'telemetry') {

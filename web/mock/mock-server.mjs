@@ -142,10 +142,11 @@ const broadcast = (obj) => {
 const controlNote = () => broadcast({ type: 'control', controller_id: S.controller, viewers: clients.size });
 
 wss.on('connection', (ws) => {
-  const me = { id: nextClient++, ws };
+  // acking: the client acknowledges images (image_ack); unacked: kinds sent and not yet acknowledged
+  const me = { id: nextClient++, ws, acking: false, unacked: new Set() };
   clients.add(me);
   ws.send(JSON.stringify({
-    type: 'hello', protocol: 3, client_id: me.id, controller_id: S.controller,
+    type: 'hello', protocol: 4, client_id: me.id, controller_id: S.controller,
     robot: { name: 'viper_s850', urdf: '/robot.urdf', joints: jointNames, base_link: 'base_link', tip_link: 'flange', phantom_top_center_br_m: phantomTop, phantom_size_m: phantomSize },
     probe, fan, strain_grid: grid, limits, params: S.params, handler_limits: handlerLimits, telemetry_rate_hz: 30,
     modulus: { min_kPa: modulusRange[0], max_kPa: modulusRange[1], rate_hz: 2 },
@@ -164,6 +165,12 @@ wss.on('connection', (ws) => {
     const id = Number.isInteger(m.id) ? m.id : null;
     const err = (message) => reply({ type: 'error', id, message });
     const ack = () => reply({ type: 'ack', id });
+    if (m.type === 'image_ack') { // any viewer's own flow control (PROTOCOL.md)
+      if (!IMAGE_KINDS.includes(m.kind)) return err(`image_ack.kind: expected one of ${IMAGE_KINDS.join(', ')}`);
+      me.acking = true;
+      me.unacked.delete(m.kind);
+      return undefined;
+    }
     if (m.type !== 'handler' && id === null) return err(`"${m.type}" needs an integer "id"`);
     const isStop = m.type === 'command' && m.name === 'stop';
     if (m.type !== 'take_control' && !isStop && S.controller !== me.id)
@@ -299,6 +306,7 @@ const modulusMap = new Uint8Array(grid.lines * grid.samples);
 let lastModulus = 0;
 const modulusByte = (kPa) => Math.round((254 * Math.log(kPa / modulusRange[0])) / Math.log(modulusRange[1] / modulusRange[0]));
 const strainFan = new Uint8Array(fan.width * fan.height);
+const IMAGE_KINDS = ['bmode_fan', 'strain_fan', 'strain_map', 'modulus_map'];
 const images = setInterval(() => {
   if (clients.size === 0) return;
   const id = ++S.frame_id, t_rf = S.t - 0.05;
@@ -323,10 +331,11 @@ const images = setInterval(() => {
   }
   for (const c of clients) {
     if (c.ws.readyState !== 1 || c.ws.bufferedAmount > 1 << 20) continue; // a slow client misses frames
-    c.ws.send(bmode);
-    c.ws.send(sfan);
-    c.ws.send(smap);
-    if (emap) c.ws.send(emap);
+    for (const [kind, msg] of [['bmode_fan', bmode], ['strain_fan', sfan], ['strain_map', smap], ['modulus_map', emap]]) {
+      if (!msg || (c.acking && c.unacked.has(kind))) continue; // the client has not drawn the last one yet
+      c.ws.send(msg);
+      c.unacked.add(kind);
+    }
   }
 }, 1000 / imageHz);
 

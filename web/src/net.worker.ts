@@ -10,6 +10,8 @@
  * Nothing queues: per image kind only the newest message is kept, and one is
  * posted only once the page took the previous one of that kind (it
  * acknowledges each), so a slow page sees fewer frames, never older ones.
+ * Each acknowledgement goes on to the server (`image_ack`), which sends the
+ * next image of that kind only then: the socket carries what the page draws.
  *
  * Handler stream (PROTOCOL.md `handler`): generated here, on this worker's
  * own 20 ms timer (HandlerStream, handler.ts): the page posts the operator's
@@ -21,7 +23,7 @@
  */
 /// <reference lib="webworker" />
 import { backoffDelay } from './connection';
-import { parseImage, type ImageKind } from './protocol';
+import { encodeClient, parseImage, type ImageKind } from './protocol';
 import { HANDLER_PERIOD_MS, HandlerStream, type HandlerInputState, type HandlerMessage, type PoseLimits } from './handler';
 
 export type ToWorker =
@@ -180,6 +182,9 @@ self.onmessage = (ev: MessageEvent<ToWorker>) => {
       break;
     case 'ack':
       pageHas.set(m.kind, false);
+      // The server then sends the next image of the kind (PROTOCOL.md
+      // `image_ack`): only the images the page draws cross the socket.
+      sendText(encodeClient({ type: 'image_ack', kind: m.kind }));
       schedule();
       break;
   }

@@ -1,5 +1,5 @@
 /**
- * palpa console protocol v3 (web/PROTOCOL.md): message types, validation of
+ * palpa console protocol v4 (web/PROTOCOL.md): message types, validation of
  * what the server sends, encoding of what the client sends.
  *
  * Every decoder checks type and shape and throws a ProtocolError that names
@@ -7,7 +7,7 @@
  * (a malformed message never reaches the views).
  */
 
-export const PROTOCOL_VERSION = 3;
+export const PROTOCOL_VERSION = 4;
 
 export class ProtocolError extends Error {
   override name = 'ProtocolError';
@@ -436,7 +436,8 @@ export type ClientMessage =
   | { type: 'set_params'; id: number; params: Partial<Params> }
   | { type: 'handler'; deadman: boolean; translation_m: [number, number, number]; rotation_rad: [number, number, number] }
   | { type: 'roi'; id: number; u: number; v: number }
-  | { type: 'recording'; id: number; on: boolean };
+  | { type: 'recording'; id: number; on: boolean }
+  | { type: 'image_ack'; kind: ImageKind };
 
 /** Distributive Omit, so that each member of a union keeps its own fields. */
 export type WithoutId<T> = T extends unknown ? Omit<T, 'id'> : never;

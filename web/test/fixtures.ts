@@ -3,7 +3,7 @@ import type { Geometry } from '../src/geometry';
 
 export function helloJson(): Record<string, unknown> {
   return {
-    type: 'hello', protocol: 3, client_id: 3, controller_id: null,
+    type: 'hello', protocol: 4, client_id: 3, controller_id: null,
     robot: {
       name: 'viper_s850', urdf: '/robot.urdf', joints: ['joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6'],
       base_link: 'base_link', tip_link: 'flange',

@@ -23,7 +23,7 @@ describe('parseServerText: hello', () => {
   it('decodes the PROTOCOL.md example field by field', () => {
     const h = parseServerText(text(helloJson())) as Hello;
     expect(h.type).toBe('hello');
-    expect(h.protocol).toBe(3);
+    expect(h.protocol).toBe(4);
     expect(h.handler_limits.timeout_s).toBe(0.3);
     expect(h.client_id).toBe(3);
     expect(h.controller_id).toBeNull();
@@ -61,7 +61,7 @@ describe('parseServerText: hello', () => {
   });
 
   it('rejects another protocol version', () => {
-    rejects(text({ ...helloJson(), protocol: 2 }), /protocol 3, the server 2/);
+    rejects(text({ ...helloJson(), protocol: 3 }), /protocol 4, the server 3/);
   });
 
   const broken: Array<[string, (o: Record<string, any>) => void, RegExp]> = [

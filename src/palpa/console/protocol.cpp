@@ -32,6 +32,16 @@ const char* to_string(Param p) noexcept {
   return "unknown";
 }
 
+const char* to_string(ImageKind k) noexcept {
+  switch (k) {
+  case ImageKind::bmode_fan: return "bmode_fan";
+  case ImageKind::strain_fan: return "strain_fan";
+  case ImageKind::strain_map: return "strain_map";
+  case ImageKind::modulus_map: return "modulus_map";
+  }
+  return "unknown";
+}
+
 namespace {
 
 /// Reads the fields of one message, naming them in errors.
@@ -205,10 +215,25 @@ ClientMessage parse_client_message(std::string_view text, const ProtocolLimits& 
     f.only({"on"});
     m.type = ClientMessage::Type::recording;
     m.on = f.boolean("on");
+  } else if (type == "image_ack") {
+    f.only({"kind"});
+    m.type = ClientMessage::Type::image_ack;
+    const json& k = f.need("kind");
+    bool known = false;
+    for (std::size_t i = 0; i < kImageKinds; ++i) {
+      if (k.is_string() && k.get<std::string>() == to_string(static_cast<ImageKind>(i))) {
+        m.image = static_cast<ImageKind>(i);
+        known = true;
+      }
+    }
+    if (!known) {
+      f.fail("kind",
+             fmt::format("= {}: expected one of bmode_fan, strain_fan, strain_map, modulus_map", k.dump()));
+    }
   } else {
     throw ProtocolError(
         fmt::format("unknown message type '{}': expected take_control, release_control, command, "
-                    "set_params, handler, roi or recording",
+                    "set_params, handler, roi, recording or image_ack",
                     type),
         id);
   }

@@ -1,6 +1,6 @@
 #pragma once
 /// @file
-/// The console's message protocol (web/PROTOCOL.md, version 3): parsing and
+/// The console's message protocol (web/PROTOCOL.md, version 4): parsing and
 /// validation of client messages, encoding of server messages. Pure: no I/O,
 /// no threads; a bad message throws ProtocolError naming the field, the value
 /// and what is expected (the server replies with it and changes nothing).
@@ -20,7 +20,9 @@ namespace palpa::console {
 /// 2: `refused` replies (the session's refusals, apart from `error`), the
 /// handler stream's gap statistics in telemetry, `handler_limits.timeout_s`.
 /// 3: the live Young's modulus map (`modulus_map` images, `hello.modulus`).
-inline constexpr int kProtocolVersion = 3;
+/// 4: `image_ack` (a viewer that acknowledges the images it drew gets the
+/// next of a kind only after acknowledging the last one).
+inline constexpr int kProtocolVersion = 4;
 
 class ProtocolError : public std::runtime_error {
 public:
@@ -38,6 +40,11 @@ enum class CommandName : std::uint8_t { start_palpation, teleoperation, haptic_f
 enum class Param : std::uint8_t { f0_N, delta_f_N, period_s, lambda_f_per_s, lambda_te_per_s };
 inline constexpr std::size_t kParamCount = 5;
 [[nodiscard]] const char* to_string(Param p) noexcept;
+
+/// The image kinds (PROTOCOL.md "Images"), in the order the server sends a set.
+enum class ImageKind : std::uint8_t { bmode_fan, strain_fan, strain_map, modulus_map };
+inline constexpr std::size_t kImageKinds = 4;
+[[nodiscard]] const char* to_string(ImageKind k) noexcept;
 
 struct Range {
   double lo = 0.0;
@@ -70,15 +77,17 @@ struct ClientMessage {
     set_params,
     handler,
     roi,
-    recording
+    recording,
+    image_ack
   };
   Type type = Type::take_control;
   std::optional<long> id;
   CommandName command = CommandName::stop;
   std::array<std::optional<double>, kParamCount> params{}; ///< set_params: the given ones
   HandlerInput handler{};
-  double u = 0.0, v = 0.0; ///< roi
-  bool on = false;         ///< recording
+  double u = 0.0, v = 0.0;                ///< roi
+  bool on = false;                        ///< recording
+  ImageKind image = ImageKind::bmode_fan; ///< image_ack
 };
 
 /// Parses one text message. Throws ProtocolError (with the message's id

@@ -126,8 +126,6 @@ std::string image_header(const char* kind, std::uint64_t frame_id, double t_rf, 
   return j.dump();
 }
 
-constexpr std::size_t kImageKinds = 4; ///< bmode_fan, strain_fan, strain_map, modulus_map
-
 class WsSession;
 
 } // namespace
@@ -205,6 +203,16 @@ public:
     }
     pump();
   }
+  /// The viewer drew the last image of `kind` it got (PROTOCOL.md
+  /// `image_ack`): from its first acknowledgement on, it gets the next image
+  /// of a kind only after acknowledging the last one, so the images sent
+  /// are those it draws (a browser that keeps only the newest had received
+  /// every set and dropped most, at a cost per byte).
+  void ack_image(ImageKind kind) {
+    acking_ = true;
+    unacked_[static_cast<std::size_t>(kind)] = false;
+    pump();
+  }
   void close() {
     if (closed_) {
       return;
@@ -246,9 +254,10 @@ private:
       srv_.n_telemetry.fetch_add(1, std::memory_order_relaxed);
     } else {
       current_ = nullptr;
-      for (auto& i : images_) {
-        if (i) {
-          current_ = std::exchange(i, nullptr);
+      for (std::size_t k = 0; k < kImageKinds; ++k) {
+        if (images_[k] && !(acking_ && unacked_[k])) {
+          current_ = std::exchange(images_[k], nullptr);
+          unacked_[k] = true;
           binary = true;
           srv_.n_images.fetch_add(1, std::memory_order_relaxed);
           break;
@@ -278,6 +287,8 @@ private:
   std::deque<std::string> replies_;
   std::shared_ptr<const std::string> telemetry_;
   std::array<std::shared_ptr<const std::string>, kImageKinds> images_{};
+  bool acking_ = false;                     ///< the viewer acknowledges images (ack_image)
+  std::array<bool, kImageKinds> unacked_{}; ///< an image of the kind was sent and not yet acknowledged
   std::shared_ptr<const std::string> current_;
   bool writing_ = false;
   bool closed_ = false;
@@ -421,6 +432,10 @@ void Server::Impl::handle(WsSession& s, const std::string& text) {
     broadcast_control();
     return;
   }
+  if (m.type == T::image_ack) { // any viewer's own flow control
+    s.ack_image(m.image);
+    return;
+  }
   const bool is_stop = m.type == T::command && m.command == CommandName::stop;
   if (!is_stop && controller != s.id()) {
     s.send_reply(encode_error(
@@ -472,7 +487,7 @@ void Server::Impl::poll() {
     }
   }
   const auto now = std::chrono::steady_clock::now();
-  if (now - last_images >= std::chrono::duration<double>(1.0 / opt.image_rate_hz) &&
+  if (now - last_images >= std::chrono::duration<double>(0.75 / opt.image_rate_hz) &&
       bridge.images(img, img_seq)) {
     last_images = now;
     img_seq = img.seq;
@@ -523,8 +538,12 @@ void Server::Impl::poll() {
 }
 
 void Server::Impl::schedule() {
+  // Twice the larger rate (ServerOptions::image_rate_hz). Polled at the
+  // telemetry rate (30 Hz), images could go out only at every other poll
+  // once the image period was shorter than two polls: 14 B-mode frames/s
+  // reached the page of a 40 Hz session.
   timer.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-      std::chrono::duration<double>(1.0 / opt.telemetry_rate_hz)));
+      std::chrono::duration<double>(0.5 / std::max(opt.telemetry_rate_hz, opt.image_rate_hz))));
   timer.async_wait([this](error_code ec) {
     if (ec) {
       return;

@@ -33,7 +33,14 @@ struct ServerOptions {
   ProtocolLimits limits{};
   control::ControllerParams controller{}; ///< set_params are checked against these with the new values
   double telemetry_rate_hz = 30.0;
-  double image_rate_hz = 20.0; ///< images to viewers at most this often (the newest set each time)
+  /// Image sets to viewers at most this often (the newest set each time):
+  /// paper.yaml's RF frame rate, so every frame can go out. The server polls
+  /// the bridge at twice the larger of the two rates and sends a new set at
+  /// the first poll 0.75 / image_rate_hz or more after the last one, so a
+  /// frame rate up to image_rate_hz passes unthinned despite timer jitter; a
+  /// viewer that acknowledges its images (`image_ack`) gets only as many as
+  /// it draws.
+  double image_rate_hz = 40.0;
 };
 
 /// Replaces the given parameters in `c` (the server checks, the session applies).
