@@ -52,6 +52,12 @@ TEST(ConsoleProtocol, ParsesEveryMessageType) {
   EXPECT_FALSE(m.on);
   EXPECT_EQ(parse_client_message(R"({"type":"release_control","id":2})", kLimits).type,
             ClientMessage::Type::release_control);
+  for (const ImageKind k :
+       {ImageKind::bmode_fan, ImageKind::strain_fan, ImageKind::strain_map, ImageKind::modulus_map}) {
+    m = parse_client_message(std::string(R"({"type":"image_ack","kind":")") + to_string(k) + "\"}", kLimits);
+    EXPECT_EQ(m.type, ClientMessage::Type::image_ack);
+    EXPECT_EQ(m.image, k);
+  }
 }
 
 TEST(ConsoleProtocol, BadMessagesAreNamedAndCarryTheirId) {
@@ -84,6 +90,11 @@ TEST(ConsoleProtocol, BadMessagesAreNamedAndCarryTheirId) {
            Case{R"({"type":"roi","id":1,"u":200,"v":10})", "'u' = 200"},
            Case{R"({"type":"roi","id":1,"u":10})", "'v' is missing"},
            Case{R"({"type":"recording","id":1,"on":"yes"})", "expected true or false"},
+           Case{R"({"type":"image_ack","kind":"thumbnail"})",
+                "'kind' = \"thumbnail\": expected one of bmode_fan"},
+           Case{R"({"type":"image_ack","kind":3})", "'kind' = 3: expected one of"},
+           Case{R"({"type":"image_ack"})", "'kind' is missing"},
+           Case{R"({"type":"image_ack","kind":"bmode_fan","all":true})", "'all' is not a field"},
        }) {
     const std::string e = error_of(c.text);
     EXPECT_NE(e.find(c.expect), std::string::npos) << c.text << " -> " << e;
