@@ -194,8 +194,8 @@ async function main() {
   viewer.on('message', (data, isBinary) => {
     if (isBinary) {
       // This viewer draws no images: one acknowledgement of each kind puts it under the
-      // server's flow control (PROTOCOL.md image_ack), so it gets one image of each kind
-      // and no more instead of every set at the RF rate beside the page.
+      // server's flow control (PROTOCOL.md image_ack), so it gets one more image of each
+      // kind and then none, instead of every set at the RF rate beside the page.
       if (!imagesAcked) {
         imagesAcked = true;
         for (const kind of ['bmode_fan', 'strain_fan', 'strain_map', 'modulus_map']) viewer.send(JSON.stringify({ type: 'image_ack', kind }));

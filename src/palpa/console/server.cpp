@@ -207,7 +207,8 @@ public:
   /// `image_ack`): from its first acknowledgement on, it gets the next image
   /// of a kind only after acknowledging the last one, so the images sent
   /// are those it draws (a browser that keeps only the newest had received
-  /// every set and dropped most, at a cost per byte).
+  /// every set and dropped most: about 13 ms of the worker's CPU per set
+  /// in Chromium here, README "web console").
   void ack_image(ImageKind kind) {
     acking_ = true;
     unacked_[static_cast<std::size_t>(kind)] = false;
