@@ -79,6 +79,40 @@ std::pair<int, std::string> get(unsigned short port, const std::string& target) 
   return {static_cast<int>(res.result_int()), res.body()};
 }
 
+/// The headers of the images `c` has received, in order.
+std::vector<json> image_headers(const Client& c) {
+  std::vector<json> out;
+  for (const std::string& m : c.binaries) {
+    out.push_back(json::parse(console::decode_image(m).header_json));
+  }
+  return out;
+}
+
+/// The frame ids of the B-mode images `c` has received, in order.
+std::vector<long> bmode_ids(const Client& c) {
+  std::vector<long> out;
+  for (const json& h : image_headers(c)) {
+    if (h["kind"] == "bmode_fan") {
+      out.push_back(h["frame_id"].get<long>());
+    }
+  }
+  return out;
+}
+
+/// After `settle` (the server's polls have sent what it had), telemetry at
+/// t = `t` as a marker, read by each client: every image sent before it has
+/// then arrived.
+void sync_marker(Fixture& f, double t, std::initializer_list<Client*> clients,
+                 std::chrono::milliseconds settle) {
+  std::this_thread::sleep_for(settle);
+  console::TelemetrySnapshot s;
+  s.t_s = t;
+  f.bridge.publish(s);
+  for (Client* c : clients) {
+    (void)c->until([t](const json& j) { return j["type"] == "telemetry" && j["t"] == t; });
+  }
+}
+
 /// Waits (bounded) for the session side to receive a command.
 bool next_command(console::Bridge& b, console::Command& c) {
   for (int i = 0; i < 400; ++i) {
@@ -301,12 +335,8 @@ TEST(ConsoleServer, TelemetryAndTheNewestImagesReachEveryViewer) {
   im.strain_min = -0.04f;
   im.strain_max = 0.04f;
   f.bridge.commit_images();
-  // A marker after the images (the server polls at 200 Hz: they are sent by then).
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  s.t_s = 12.6;
-  f.bridge.publish(s);
+  sync_marker(f, 12.6, {&a, &b}, std::chrono::milliseconds(100)); // the server polls at 200 Hz
   for (Client* c : {&a, &b}) {
-    (void)c->until([](const json& j) { return j["type"] == "telemetry" && j["t"] == 12.6; });
     ASSERT_EQ(c->binaries.size(), 3u);
     const auto bm = console::decode_image(c->binaries[0]);
     const json h = json::parse(bm.header_json);
@@ -343,20 +373,13 @@ TEST(ConsoleServer, AtTheDefaultRatesEveryFrameOfA40HzSessionReachesAViewer) {
     f.bridge.commit_images();
   }
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  console::TelemetrySnapshot s;
-  s.t_s = 99.0;
-  f.bridge.publish(s);
-  (void)a.until([](const json& j) { return j["type"] == "telemetry" && j["t"] == 99.0; });
+  sync_marker(f, 99.0, {&a}, std::chrono::milliseconds(100));
   int bmode = 0;
   long last_id = 0;
-  for (const std::string& b : a.binaries) {
-    const json h = json::parse(console::decode_image(b).header_json);
-    if (h["kind"] == "bmode_fan") {
-      ++bmode;
-      EXPECT_GT(h["frame_id"].get<long>(), last_id);
-      last_id = h["frame_id"].get<long>();
-    }
+  for (const long id : bmode_ids(a)) {
+    ++bmode;
+    EXPECT_GT(id, last_id);
+    last_id = id;
   }
   std::printf("%d image sets committed in %.2f s, %d B-mode images received\n", committed, wall_s, bmode);
   EXPECT_GE(bmode, static_cast<int>(0.9 * committed));
@@ -374,42 +397,23 @@ TEST(ConsoleServer, AViewerThatAcknowledgesImagesGetsTheNextOfAKindOnlyAfterItsA
   (void)a.of_type("hello");
   (void)b.of_type("hello");
   a.send(R"({"type":"image_ack","kind":"bmode_fan"})"); // from a viewer without control
-  const auto ids = [](const Client& c) {
-    std::vector<long> out;
-    for (const auto& m : c.binaries) {
-      const json h = json::parse(console::decode_image(m).header_json);
-      if (h["kind"] == "bmode_fan") {
-        out.push_back(h["frame_id"].get<long>());
-      }
-    }
-    return out;
-  };
-  double t = 0.0;
-  const auto sync = [&](std::initializer_list<Client*> cs) {    // every image sent by now has arrived
-    std::this_thread::sleep_for(std::chrono::milliseconds(50)); // the server polls at 200 Hz
-    console::TelemetrySnapshot s;
-    s.t_s = (t += 1.0);
-    f.bridge.publish(s);
-    for (Client* c : cs) {
-      (void)c->until([&](const json& j) { return j["type"] == "telemetry" && j["t"] == t; });
-    }
-  };
+  constexpr std::chrono::milliseconds settle(50);       // the server polls at 200 Hz
   const auto commit = [&](int id) {
     console::ImageSet& im = f.bridge.image_back();
     im.bmode_frame_id = static_cast<std::uint64_t>(id);
     f.bridge.commit_images();
-    sync({&a, &b});
+    sync_marker(f, id, {&a, &b}, settle);
   };
   commit(1);
-  EXPECT_EQ(ids(a), (std::vector<long>{1}));
+  EXPECT_EQ(bmode_ids(a), (std::vector<long>{1}));
   for (int id = 2; id <= 5; ++id) {
     commit(id); // not acknowledged: held, the newest replacing the older
   }
-  EXPECT_EQ(ids(a), (std::vector<long>{1}));
-  EXPECT_EQ(ids(b), (std::vector<long>{1, 2, 3, 4, 5}));
+  EXPECT_EQ(bmode_ids(a), (std::vector<long>{1}));
+  EXPECT_EQ(bmode_ids(b), (std::vector<long>{1, 2, 3, 4, 5}));
   a.send(R"({"type":"image_ack","kind":"bmode_fan"})");
-  sync({&a});
-  EXPECT_EQ(ids(a), (std::vector<long>{1, 5})); // at once, the newest
+  sync_marker(f, 6.0, {&a}, settle);
+  EXPECT_EQ(bmode_ids(a), (std::vector<long>{1, 5})); // at once, the newest
   a.send(R"({"type":"image_ack","kind":"thumbnail"})");
   const json e = a.of_type("error");
   EXPECT_NE(e["message"].get<std::string>().find("\"thumbnail\""), std::string::npos) << e.dump();
@@ -429,28 +433,19 @@ TEST(ConsoleServer, TheModulusMapIsSentOncePerMapOnlyWhenThereIsOne) {
   EXPECT_TRUE(hello["modulus"].is_null());
   const auto kinds = [](const Client& c) {
     std::vector<std::string> k;
-    for (const auto& b : c.binaries) {
-      k.push_back(json::parse(console::decode_image(b).header_json)["kind"].get<std::string>());
+    for (const json& h : image_headers(c)) {
+      k.push_back(h["kind"].get<std::string>());
     }
     return k;
   };
-  const auto marker = [&](double t) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100)); // the server polls at 200 Hz
-    console::TelemetrySnapshot s;
-    s.t_s = t;
-    f.bridge.publish(s);
-  };
-  const auto wait_marker = [](Client& c, double t) {
-    (void)c.until([t](const json& j) { return j["type"] == "telemetry" && j["t"] == t; });
-  };
+  constexpr std::chrono::milliseconds settle(100); // the server polls at 200 Hz
   // Strain, no modulus map: three kinds, no modulus_map.
   console::ImageSet& im = f.bridge.image_back();
   im.has_strain = true;
   im.strain_min = -0.04f;
   im.strain_max = 0.04f;
   f.bridge.commit_images();
-  marker(1.0);
-  wait_marker(a, 1.0);
+  sync_marker(f, 1.0, {&a}, settle);
   EXPECT_EQ(kinds(a), (std::vector<std::string>{"bmode_fan", "strain_fan", "strain_map"}));
   // A map: sent with the next images, once.
   a.binaries.clear();
@@ -468,8 +463,7 @@ TEST(ConsoleServer, TheModulusMapIsSentOncePerMapOnlyWhenThereIsOne) {
     s->modulus_map[3] = 255;
   }
   f.bridge.commit_images();
-  marker(2.0);
-  wait_marker(a, 2.0);
+  sync_marker(f, 2.0, {&a}, settle);
   ASSERT_EQ(kinds(a), (std::vector<std::string>{"bmode_fan", "strain_fan", "strain_map", "modulus_map"}));
   const auto mm = console::decode_image(a.binaries[3]);
   const json h = json::parse(mm.header_json);
@@ -494,14 +488,12 @@ TEST(ConsoleServer, TheModulusMapIsSentOncePerMapOnlyWhenThereIsOne) {
   again.modulus_min_kPa = 1.0f;
   again.modulus_max_kPa = 1000.0f;
   f.bridge.commit_images();
-  marker(3.0);
-  wait_marker(a, 3.0);
+  sync_marker(f, 3.0, {&a}, settle);
   EXPECT_EQ(kinds(a), (std::vector<std::string>{"bmode_fan", "strain_fan", "strain_map"}));
   // A viewer who connects now gets the last map right after its hello.
   Client b(f.server->port());
   (void)b.of_type("hello");
-  marker(4.0);
-  wait_marker(b, 4.0);
+  sync_marker(f, 4.0, {&b}, settle);
   ASSERT_FALSE(b.binaries.empty());
   EXPECT_EQ(json::parse(console::decode_image(b.binaries[0]).header_json)["kind"], "modulus_map");
   EXPECT_EQ(json::parse(console::decode_image(b.binaries[0]).header_json)["frame_id"], 77);
