@@ -315,16 +315,17 @@ TEST(Report, TickTimingOnlyForPacedRuns) {
   EXPECT_TRUE(nlohmann::json::parse(read_file(json)).at("tick_timing_us").is_null());
   EXPECT_EQ(read_file(md).find("Control ticks"), std::string::npos);
 
-  d.tick_timing = {true, 35.0, 120.0, 2850.0, 60.0, 410.0, 4125.0, 7};
+  d.tick_timing = {true, 35.0, 120.0, 2850.0, 60.0, 410.0, 4125.0, 7, 41, "standby thread on CPU 1"};
   runtime::write_summary_json(json, m, d);
   runtime::write_report_md(md, m, d, {});
   const auto t = nlohmann::json::parse(read_file(json)).at("tick_timing_us");
   EXPECT_DOUBLE_EQ(t.at("work").at("p99").get<double>(), 120.0);
   EXPECT_DOUBLE_EQ(t.at("late").at("max").get<double>(), 4125.0);
   EXPECT_EQ(t.at("late_1ms").get<int>(), 7);
+  EXPECT_EQ(t.at("standby_ticks").get<int>(), 41);
   const std::string text = read_file(md);
   EXPECT_NE(text.find("work median 35 µs, p99 120 µs, max 2850 µs; woke late by median 60 µs, p99 410 µs, "
-                      "max 4125 µs; 7 ticks woke 1 ms or more late"),
+                      "max 4125 µs; 7 ticks woke 1 ms or more late; 41 ticks run by the standby thread on CPU 1"),
             std::string::npos)
       << text;
 }

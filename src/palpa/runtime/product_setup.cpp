@@ -114,10 +114,13 @@ void read_supervisor(const YamlSection& top, ProductSetup& c) {
   v.boolean("idle_overruns_stop", sp.idle_overruns_stop);
 
   // Real-time scheduling of the control thread (paced runs only).
-  const YamlSection rt = top.section("realtime", {"enabled", "priority", "lock_memory"});
+  const YamlSection rt =
+      top.section("realtime", {"enabled", "priority", "lock_memory", "standby", "standby_delay_s"});
   rt.boolean("enabled", c.realtime.enabled);
   rt.integer("priority", c.realtime.priority, 1, 99);
   rt.boolean("lock_memory", c.realtime.lock_memory);
+  rt.boolean("standby", c.realtime.standby);
+  rt.real("standby_delay_s", c.realtime.standby_delay_s, 0.0, 0.1, true);
 }
 
 void read_haptics(const YamlSection& top, ProductSetup& c) {

@@ -89,6 +89,8 @@ void product_report(const ControlLoop& loop, const ProductTimeline& timeline, bo
     tt.late_p99_us = late.quantile(0.99);
     tt.late_max_us = late.max();
     tt.late_1ms = late.count_at_least(1000.0);
+    tt.standby_ticks = timeline.ticker().standby_ticks();
+    tt.standby = timeline.ticker().describe();
   }
   const ModeMachine& modes = loop.modes();
   for (std::size_t i = 0; i < modes.log_size(); ++i) {
@@ -178,7 +180,7 @@ ProductTimeline::ProductTimeline(TimelineSetup setup, const SessionOptions& opt,
                                  ControlLoop& loop, TimelineParts parts, OperatorPort& op)
     : s_(std::move(setup)), opt_(opt), world_(world), loop_(loop), parts_(parts), default_op_(op),
       obs_(opt.observers), dt_(1.0 / s_.rate_hz), metrics_(s_.metrics),
-      telemetry_(s_.telemetry_file, s_.recorder) {
+      telemetry_(s_.telemetry_file, s_.recorder), ticker_(dt_, s_.realtime_params) {
   std::sort(s_.snapshot_times_s.begin(), s_.snapshot_times_s.end());
   if ((parts_.imaging == nullptr) != (parts_.scanner == nullptr)) {
     throw std::invalid_argument("product timeline: the imaging pipeline and the scanner come together");
@@ -195,11 +197,14 @@ bool ProductTimeline::oscillation_started(double t) const noexcept {
 
 void ProductTimeline::run() {
   // Real-time scheduling for this (the control) thread in paced runs, after
-  // every worker thread exists (threads created later would inherit it).
+  // every worker thread exists (threads created later would inherit it; the
+  // ticker's standby does, on purpose).
   if (s_.realtime) {
     rt_ = make_current_thread_realtime(s_.realtime_params);
+    ticker_.prepare();
     if (opt_.progress != nullptr) {
-      *opt_.progress << s_.label << ": " << rt_.describe() << '\n';
+      *opt_.progress << s_.label << ": " << rt_.describe() << '\n'
+                     << s_.label << ": " << ticker_.describe() << '\n';
     }
   }
   wall0_ = WallClock::now();
@@ -210,65 +215,13 @@ void ProductTimeline::run() {
                          ? parts_.imaging->input().frame_id
                          : 0;
   }
-  OperatorPort* console_op = nullptr;
+  console_op_ = nullptr;
   for (SessionObserver* o : obs_) {
     o->on_timeline_start(wall0_);
-    console_op = console_op != nullptr ? console_op : o->operator_port();
+    console_op_ = console_op_ != nullptr ? console_op_ : o->operator_port();
   }
-  OperatorPort& op = console_op != nullptr ? *console_op : default_op_;
-  for (; tick_ < s_.ticks; ++tick_) {
-    const double t = static_cast<double>(tick_) * dt_;
-    if (opt_.stop != nullptr && opt_.stop->load(std::memory_order_relaxed)) {
-      interrupted_ = true;
-      break;
-    }
-    pace(t);
-    const double clock = world_.clock(t);
-    // The world's tick: a simulated world's faults and physics, the devices' new samples.
-    const WorldTick w = world_.advance(tick_, t, clock);
-    if (clock + 1e-9 >= next_frame_clock_) {
-      frame_boundary(t, clock);
-    }
-    // An injected control stall: the control thread does not run (no read, no
-    // command: the robot's command watchdog stops the arm). The logger still
-    // records the world's truth; the product columns hold the last tick's values.
-    if (world_.stalled(t)) {
-      ++stalled_ticks_;
-      row_.control.t_s = t;
-      row_.f_true = w.f_true_N;
-      row_.injected = w.injected;
-      if (tick_ % s_.log_every == 0 && recording()) {
-        log_row();
-      }
-      continue;
-    }
-    missed_periods_ += stalled_ticks_;
-    stalled_ticks_ = 0;
-    // ---- the product loop ----------------------------------------------------
-    const auto tick_start = WallClock::now();
-    for (SessionObserver* o : obs_) {
-      o->before_tick(clock);
-    }
-    TickInput in;
-    in.t_s = t;
-    in.clock_s = clock;
-    in.missed_periods = static_cast<int>(std::min<long>(missed_periods_, 1000000));
-    in.elastogram = elastogram_;
-    missed_periods_ = 0;
-    const TickOutput& lo = loop_.step(in, op);
-    world_.reacted(tick_, lo.supervisor);
-    int path_index = -1, repetition = -1;
-    if (lo.haptic_on && console_op == nullptr) {
-      world_.path_state(t, path_index, repetition);
-    }
-    const double tick_us = std::chrono::duration<double, std::micro>(WallClock::now() - tick_start).count();
-    record(t, w, lo, path_index, repetition);
-    const int frames = world_.rf_frames() >= 0 ? world_.rf_frames() : static_cast<int>(frames_taken_);
-    for (SessionObserver* o : obs_) {
-      o->after_tick({t, clock, lo, loop_, w.f_true_N, frames, elastogram_, tick_us});
-    }
-    progress(t, loop_.mode(), lo.f_meas_N);
-  }
+  ticker_.run(wall0_, s_.ticks, s_.realtime, *this);
+  tick_ = ticker_.ticks_run();
   world_.finish();
   if (parts_.imaging != nullptr && parts_.imaging->pending()) {
     parts_.imaging->wait();
@@ -284,29 +237,70 @@ void ProductTimeline::run() {
   wall_s_ = std::chrono::duration<double>(WallClock::now() - wall0_).count();
 }
 
-/// Real time: the timeline is paced (the start-up calibration before it is
-/// not); a tick that starts a period or more late has missed those periods.
-void ProductTimeline::pace(double t) {
-  if (!s_.realtime) {
-    return;
+/// One control period (the file comment's order), on the primary control
+/// thread or its standby (paced_ticker.hpp), never both at once.
+bool ProductTimeline::tick(const PacedTick& timing) {
+  tick_ = timing.tick;
+  const double t = static_cast<double>(tick_) * dt_;
+  if (opt_.stop != nullptr && opt_.stop->load(std::memory_order_relaxed)) {
+    interrupted_ = true;
+    return false;
   }
-  using Us = std::chrono::duration<double, std::micro>;
-  const auto due = wall0_ + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(t));
-  const auto now = WallClock::now();
-  if (tick_ > 0) {
-    work_us_.add(Us(now - woke_).count());
+  if (s_.realtime) {
+    // A tick that starts a period or more late has missed those periods.
+    missed_periods_ += timing.missed_periods;
+    late_us_.add(std::chrono::duration<double, std::micro>(timing.started - timing.due).count());
   }
-  long late = 0;
-  if (now < due) {
-    std::this_thread::sleep_until(due);
-    woke_ = WallClock::now();
-  } else {
-    late = static_cast<long>(std::chrono::duration<double>(now - due).count() / dt_);
-    woke_ = now;
+  OperatorPort& op = console_op_ != nullptr ? *console_op_ : default_op_;
+  const double clock = world_.clock(t);
+  // The world's tick: a simulated world's faults and physics, the devices' new samples.
+  const WorldTick w = world_.advance(tick_, t, clock);
+  if (clock + 1e-9 >= next_frame_clock_) {
+    frame_boundary(t, clock);
   }
-  late_us_.add(Us(woke_ - due).count());
-  missed_periods_ += std::max(0L, late - late_periods_); // the periods this tick newly missed
-  late_periods_ = late;
+  // An injected control stall: the control thread does not run (no read, no
+  // command: the robot's command watchdog stops the arm). The logger still
+  // records the world's truth; the product columns hold the last tick's values.
+  if (world_.stalled(t)) {
+    ++stalled_ticks_;
+    row_.control.t_s = t;
+    row_.f_true = w.f_true_N;
+    row_.injected = w.injected;
+    if (tick_ % s_.log_every == 0 && recording()) {
+      log_row();
+    }
+    return true;
+  }
+  missed_periods_ += stalled_ticks_;
+  stalled_ticks_ = 0;
+  // ---- the product loop ----------------------------------------------------
+  const auto tick_start = WallClock::now();
+  for (SessionObserver* o : obs_) {
+    o->before_tick(clock);
+  }
+  TickInput in;
+  in.t_s = t;
+  in.clock_s = clock;
+  in.missed_periods = static_cast<int>(std::min<long>(missed_periods_, 1000000));
+  in.elastogram = elastogram_;
+  missed_periods_ = 0;
+  const TickOutput& lo = loop_.step(in, op);
+  world_.reacted(tick_, lo.supervisor);
+  int path_index = -1, repetition = -1;
+  if (lo.haptic_on && console_op_ == nullptr) {
+    world_.path_state(t, path_index, repetition);
+  }
+  const double tick_us = std::chrono::duration<double, std::micro>(WallClock::now() - tick_start).count();
+  record(t, w, lo, path_index, repetition);
+  const int frames = world_.rf_frames() >= 0 ? world_.rf_frames() : static_cast<int>(frames_taken_);
+  for (SessionObserver* o : obs_) {
+    o->after_tick({t, clock, lo, loop_, w.f_true_N, frames, elastogram_, tick_us});
+  }
+  progress(t, loop_.mode(), lo.f_meas_N);
+  if (s_.realtime) {
+    work_us_.add(std::chrono::duration<double, std::micro>(WallClock::now() - timing.started).count());
+  }
+  return true;
 }
 
 /// The imaging pipeline at the frame boundary (file comment). Lock-step

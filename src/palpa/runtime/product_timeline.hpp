@@ -39,6 +39,7 @@
 #include "palpa/runtime/control_loop.hpp"
 #include "palpa/runtime/faults.hpp"
 #include "palpa/runtime/imaging.hpp"
+#include "palpa/runtime/paced_ticker.hpp"
 #include "palpa/runtime/phase_log.hpp"
 #include "palpa/runtime/realtime.hpp"
 #include "palpa/runtime/recorder.hpp"
@@ -180,7 +181,7 @@ public:
   TickHistogram() noexcept : FixedHistogram(5.0) {}
 };
 
-class ProductTimeline final {
+class ProductTimeline final : private TickBody {
 public:
   /// `op`: the operator unless an observer provides one.
   ProductTimeline(TimelineSetup setup, const SessionOptions& opt, TimelineWorld& world, ControlLoop& loop,
@@ -191,6 +192,8 @@ public:
   ProductTimeline& operator=(ProductTimeline&&) = delete;
   ~ProductTimeline() = default;
 
+  /// Runs the timeline: paced, on this thread and the ticker's standby
+  /// (paced_ticker.hpp); lock-step, on this thread.
   void run();
 
   // Results.
@@ -204,17 +207,17 @@ public:
   [[nodiscard]] const RealtimeResult& realtime_result() const noexcept { return rt_; }
   [[nodiscard]] const SessionMetrics& metrics() const noexcept { return metrics_; }
   [[nodiscard]] long frames_taken() const noexcept { return frames_taken_; }
-  /// Paced runs: each tick's work, from its wake-up to the next tick's pace
-  /// (the world's devices read, the frame boundary, the control step, the
-  /// observers), µs.
+  /// Paced runs: each tick's work, from its start to its end (the world's
+  /// devices read, the frame boundary, the control step, the observers), µs.
   [[nodiscard]] const TickHistogram& tick_work_us() const noexcept { return work_us_; }
-  /// Paced runs: how late each tick woke after its due time, µs (the
+  /// Paced runs: how late each tick started after its due time, µs (the
   /// scheduler's latency, and the catch-up of ticks after a late one).
   [[nodiscard]] const TickHistogram& tick_late_us() const noexcept { return late_us_; }
+  [[nodiscard]] const PacedTicker& ticker() const noexcept { return ticker_; }
   long elasto_skipped = 0; ///< realtime: frame boundaries where elastography was still busy
 
 private:
-  void pace(double t);
+  bool tick(const PacedTick& timing) override;
   void frame_boundary(double t, double clock);
   void record(double t, const WorldTick& w, const TickOutput& lo, int path_index, int repetition);
   void progress(double t, Mode mode, double f_meas);
@@ -246,7 +249,8 @@ private:
   bool interrupted_ = false;
   double last_progress_ = -1e9; // a first line at t = 0
   std::chrono::steady_clock::time_point wall0_{};
-  std::chrono::steady_clock::time_point woke_{}; ///< paced: when the current tick woke
+  OperatorPort* console_op_ = nullptr; ///< an observer's operator port, if one has it
+  PacedTicker ticker_;
   TickHistogram work_us_, late_us_;
   double wall_s_ = 0.0;
 };

@@ -17,6 +17,8 @@ namespace palpa::runtime {
 void RealtimeParams::validate() const {
   const ParamCheck require("realtime");
   require(priority >= 1 && priority <= 99, "priority", priority, "a SCHED_FIFO priority in [1, 99]");
+  require(standby_delay_s > 0.0 && standby_delay_s <= 0.1, "standby_delay_s", standby_delay_s,
+          "in (0, 0.1] s (and under the loop's period)");
 }
 
 namespace {
@@ -96,6 +98,32 @@ void make_current_thread_normal(bool unlock_memory) {
     (void)munlockall();
   }
 }
+
+std::vector<int> allowed_cpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  std::vector<int> cpus;
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) {
+    for (int c = 0; c < CPU_SETSIZE; ++c) {
+      if (CPU_ISSET(c, &set)) {
+        cpus.push_back(c);
+      }
+    }
+  }
+  return cpus;
+}
+
+int pin_current_thread(int cpu) noexcept {
+  if (cpu < 0 || cpu >= CPU_SETSIZE) {
+    return EINVAL;
+  }
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(cpu, &set);
+  return pthread_setaffinity_np(pthread_self(), sizeof(set), &set);
+}
+
+int current_cpu() noexcept { return sched_getcpu(); }
 
 int set_current_thread_nice(int nice) noexcept {
   // PRIO_PROCESS with a thread id sets that thread only (setpriority(2), NOTES).

@@ -17,6 +17,7 @@
 /// Configure time: allocates, makes system calls; never throws for a refusal.
 
 #include <string>
+#include <vector>
 
 namespace palpa::runtime {
 
@@ -24,6 +25,10 @@ struct RealtimeParams {
   bool enabled = true;     ///< try at all (paced runs only: a lock-step run would hog a core)
   int priority = 80;       ///< SCHED_FIFO priority, 1..99
   bool lock_memory = true; ///< mlockall(MCL_CURRENT | MCL_FUTURE)
+  /// Paced loops: a standby thread on another core runs a tick the primary
+  /// has not started `standby_delay_s` after it was due (paced_ticker.hpp).
+  bool standby = true;
+  double standby_delay_s = 250e-6; ///< > 0, under the loop's period
 
   void validate() const; ///< throws std::invalid_argument naming the key
 };
@@ -48,6 +53,15 @@ struct RealtimeResult {
 /// Puts the calling thread back to SCHED_OTHER (and unlocks memory if
 /// `unlock_memory`): for tests, and for a thread that must not inherit FIFO.
 void make_current_thread_normal(bool unlock_memory);
+
+/// The cores the calling thread may run on (sched_getaffinity), ascending.
+[[nodiscard]] std::vector<int> allowed_cpus();
+
+/// Pins the calling thread to `cpu`. Returns 0 or the errno. No allocation.
+[[nodiscard]] int pin_current_thread(int cpu) noexcept;
+
+/// The core the calling thread runs on now (sched_getcpu), −1 if unknown.
+[[nodiscard]] int current_cpu() noexcept;
 
 /// Sets the nice value of the calling thread only (Linux: setpriority on its
 /// thread id; SCHED_OTHER threads share the cores by weight, 1024 at nice 0,

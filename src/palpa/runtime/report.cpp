@@ -402,7 +402,8 @@ void write_summary_json(const fs::path& file, const SessionMetrics& m, const Rep
     j["tick_timing_us"] = {
         {"work", {{"p50", num(tt.work_p50_us)}, {"p99", num(tt.work_p99_us)}, {"max", num(tt.work_max_us)}}},
         {"late", {{"p50", num(tt.late_p50_us)}, {"p99", num(tt.late_p99_us)}, {"max", num(tt.late_max_us)}}},
-        {"late_1ms", tt.late_1ms}};
+        {"late_1ms", tt.late_1ms},
+        {"standby_ticks", tt.standby_ticks}};
   } else {
     j["tick_timing_us"] = nullptr;
   }
@@ -508,9 +509,10 @@ void write_report_md(const fs::path& file, const SessionMetrics& m, const Report
     const ReportData::TickTiming& tt = d.tick_timing;
     line(fmt::format(
         "- Control ticks (paced, 5 µs bins): work median {:.0f} µs, p99 {:.0f} µs, max {:.0f} µs; "
-        "woke late by median {:.0f} µs, p99 {:.0f} µs, max {:.0f} µs; {} ticks woke 1 ms or more late",
+        "woke late by median {:.0f} µs, p99 {:.0f} µs, max {:.0f} µs; {} ticks woke 1 ms or more late; "
+        "{} ticks run by the {}",
         tt.work_p50_us, tt.work_p99_us, tt.work_max_us, tt.late_p50_us, tt.late_p99_us, tt.late_max_us,
-        tt.late_1ms));
+        tt.late_1ms, tt.standby_ticks, tt.standby));
   }
   for (const std::string& n : d.notes) {
     line("- " + n);

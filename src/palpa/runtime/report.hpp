@@ -77,6 +77,8 @@ struct ReportData {
     double work_p50_us = 0.0, work_p99_us = 0.0, work_max_us = 0.0;
     double late_p50_us = 0.0, late_p99_us = 0.0, late_max_us = 0.0;
     std::uint64_t late_1ms = 0; ///< ticks that woke 1 ms or more late
+    long standby_ticks = 0;     ///< ticks the standby thread ran (paced_ticker.hpp)
+    std::string standby;        ///< the standby thread's cores and delay, or why there is none
   } tick_timing;
   std::vector<PhaseWindow> phases;
   std::vector<std::string> mode_log; ///< "t=13.002 s palpation -> teleoperation (button_teleoperation)"
@@ -99,7 +101,7 @@ struct ReportData {
 /// realtime_factor, publishers (ReportData::writers: name, written, dropped,
 /// write_errors, max_write_us, max_queue_us, slow_writes, realtime),
 /// tick_timing_us (ReportData::TickTiming: work and late {p50, p99, max},
-/// late_1ms; null in lock-step),
+/// late_1ms, standby_ticks; null in lock-step),
 /// the ReportData fields under their own names, and the
 /// paper's reference values (paper_*). Every NaN/inf is written as null.
 void write_summary_json(const std::filesystem::path& file, const SessionMetrics& m, const ReportData& d);
