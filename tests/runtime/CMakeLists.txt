@@ -9,6 +9,6 @@ palpa_add_test(palpa_fault_tests SOURCES test_session_faults.cpp DEPS palpa::run
 target_include_directories(palpa_fault_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/apps)
 # The runtime's multi-threaded tests, in their own target so scripts/tsan.sh
 # builds and runs just these under ThreadSanitizer.
-palpa_add_test(palpa_threads_tests SOURCES test_stage_worker.cpp test_force_history.cpp test_modulus_stage.cpp test_session_threads.cpp test_recorder_threads.cpp test_rf_part_split.cpp DEPS palpa::runtime)
+palpa_add_test(palpa_threads_tests SOURCES test_stage_worker.cpp test_force_history.cpp test_modulus_stage.cpp test_session_threads.cpp test_recorder_threads.cpp test_rf_part_split.cpp test_paced_ticker.cpp DEPS palpa::runtime)
 # Issue 15's haptic bar: the live modulus map in a shortened paper run.
 palpa_add_test(palpa_session_modulus_tests SOURCES test_session_modulus.cpp DEPS palpa::runtime)

@@ -324,9 +324,10 @@ TEST(Report, TickTimingOnlyForPacedRuns) {
   EXPECT_EQ(t.at("late_1ms").get<int>(), 7);
   EXPECT_EQ(t.at("standby_ticks").get<int>(), 41);
   const std::string text = read_file(md);
-  EXPECT_NE(text.find("work median 35 µs, p99 120 µs, max 2850 µs; woke late by median 60 µs, p99 410 µs, "
-                      "max 4125 µs; 7 ticks woke 1 ms or more late; 41 ticks run by the standby thread on CPU 1"),
-            std::string::npos)
+  EXPECT_NE(
+      text.find("work median 35 µs, p99 120 µs, max 2850 µs; woke late by median 60 µs, p99 410 µs, "
+                "max 4125 µs; 7 ticks woke 1 ms or more late; 41 ticks run by the standby thread on CPU 1"),
+      std::string::npos)
       << text;
 }
 

@@ -36,11 +36,13 @@ void PacedTicker::prepare() {
   primary_cpu_ = current_cpu();
   standby_cpu_ = -1;
   const std::vector<int> cpus = allowed_cpus();
+  primary_cpus_ = cpus;
   int rc = 0;
   if (!p_.enabled || !p_.standby) {
     no_standby_ = "off (realtime.standby)";
   } else if (cpus.size() < 2 || primary_cpu_ < 0) {
-    no_standby_ = fmt::format("none: the process may use {} core{}", cpus.size(), cpus.size() == 1 ? "" : "s");
+    no_standby_ =
+        fmt::format("none: the process may use {} core{}", cpus.size(), cpus.size() == 1 ? "" : "s");
   } else if ((rc = pin_current_thread(primary_cpu_)) != 0) {
     no_standby_ = fmt::format("none: pinning the primary to CPU {} was refused: {}", primary_cpu_,
                               std::strerror(rc)); // NOLINT(concurrency-mt-unsafe): configure time
@@ -63,7 +65,13 @@ void PacedTicker::run(TimePoint t0, long ticks, bool paced, TickBody& body) {
     // Lock-step: back to back on this thread; an exception goes straight up.
     for (long k = 0; k < ticks; ++k) {
       const auto now = Clock::now();
-      const bool go_on = body.tick({k, now, now, 0, false});
+      bool go_on = false;
+      try {
+        go_on = body.tick({k, now, now, 0, false});
+      } catch (...) {
+        next_.store(k + 1, std::memory_order_relaxed); // it ran, as a paced run counts it
+        throw;
+      }
       next_.store(k + 1, std::memory_order_relaxed);
       if (!go_on) {
         break;
@@ -88,15 +96,20 @@ void PacedTicker::run(TimePoint t0, long ticks, bool paced, TickBody& body) {
   if (standby.joinable()) {
     standby.join();
   }
+  if (standby_cpu_ >= 0) {
+    (void)set_current_thread_cpus(primary_cpus_); // the caller as prepare() found it
+  }
+  prepared_ = false;
   if (error_) {
     std::rethrow_exception(error_);
   }
 }
 
 void PacedTicker::loop(Role role) noexcept {
-  const auto delay = role == Role::standby
-                         ? std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(p_.standby_delay_s))
-                         : Clock::duration::zero();
+  const auto delay =
+      role == Role::standby
+          ? std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(p_.standby_delay_s))
+          : Clock::duration::zero();
   for (;;) {
     if (stop_.load(std::memory_order_acquire)) {
       return;
@@ -122,9 +135,8 @@ void PacedTicker::loop(Role role) noexcept {
 
 void PacedTicker::run_one(long k, TimePoint started, Role role) noexcept {
   const auto due_k = due(k);
-  const long late = started >= due_k
-                        ? static_cast<long>(std::chrono::duration<double>(started - due_k) / period_)
-                        : 0;
+  const long late =
+      started >= due_k ? static_cast<long>(std::chrono::duration<double>(started - due_k) / period_) : 0;
   PacedTick t{k, due_k, started, std::max(0L, late - late_periods_), role == Role::standby};
   late_periods_ = late;
   standby_ticks_ += t.by_standby ? 1 : 0;

@@ -26,10 +26,11 @@
 /// runs a tick still delays the ticks after it: the standby cannot take a
 /// tick in progress.
 ///
-/// Both threads are pinned (the primary to the core it starts on, the
-/// standby to the next core the process may use) and share the primary's
-/// scheduling policy (inherited: create the ticker's run() after the
-/// primary is SCHED_FIFO). With one allowed core there is no standby.
+/// Both threads are pinned for the run (the primary to the core it starts
+/// on, the standby to the next core it may use; run() gives the primary its
+/// cores back at the end) and share the primary's scheduling policy
+/// (inherited: call run() after the primary is SCHED_FIFO). With one
+/// allowed core there is no standby.
 ///
 /// Threads: run() is called once, from the primary. The body runs on
 /// either thread, never on both at once; it must not rely on which.
@@ -38,6 +39,7 @@
 #include <chrono>
 #include <exception>
 #include <string>
+#include <vector>
 
 #include "palpa/runtime/realtime.hpp"
 
@@ -47,10 +49,10 @@ namespace palpa::runtime {
 struct PacedTick {
   using TimePoint = std::chrono::steady_clock::time_point;
   long tick = 0;
-  TimePoint due{};          ///< t0 + tick·period
-  TimePoint started{};      ///< when its thread began it (paced); lock-step: now
-  long missed_periods = 0;  ///< periods this tick newly missed (it started a period or more late)
-  bool by_standby = false;  ///< run by the standby thread
+  TimePoint due{};         ///< t0 + tick·period
+  TimePoint started{};     ///< when its thread began it (paced); lock-step: now
+  long missed_periods = 0; ///< periods this tick newly missed (it started a period or more late)
+  bool by_standby = false; ///< run by the standby thread
 };
 
 /// What a paced loop runs each tick.
@@ -109,15 +111,16 @@ private:
   TimePoint t0_{};
   long ticks_ = 0;
   TickBody* body_ = nullptr;
-  std::atomic<long> next_{0};       ///< ticks run; written while busy_ is held
-  std::atomic<bool> busy_{false};   ///< a thread is in a tick (or deciding whether to run one)
+  std::atomic<long> next_{0};     ///< ticks run; written while busy_ is held
+  std::atomic<bool> busy_{false}; ///< a thread is in a tick (or deciding whether to run one)
   std::atomic<bool> stop_{false};
-  long late_periods_ = 0;           ///< the last tick's lateness in whole periods (under busy_)
-  long standby_ticks_ = 0;          ///< under busy_
-  std::exception_ptr error_;        ///< under busy_
+  long late_periods_ = 0;    ///< the last tick's lateness in whole periods (under busy_)
+  long standby_ticks_ = 0;   ///< under busy_
+  std::exception_ptr error_; ///< under busy_
   int primary_cpu_ = -1, standby_cpu_ = -1;
   bool prepared_ = false;
-  std::string no_standby_;          ///< why there is none
+  std::vector<int> primary_cpus_; ///< the primary's cores before prepare() pinned it
+  std::string no_standby_;        ///< why there is none
 };
 
 } // namespace palpa::runtime

@@ -113,6 +113,18 @@ std::vector<int> allowed_cpus() {
   return cpus;
 }
 
+int set_current_thread_cpus(const std::vector<int>& cpus) noexcept {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  for (const int cpu : cpus) {
+    if (cpu < 0 || cpu >= CPU_SETSIZE) {
+      return EINVAL;
+    }
+    CPU_SET(cpu, &set);
+  }
+  return pthread_setaffinity_np(pthread_self(), sizeof(set), &set);
+}
+
 int pin_current_thread(int cpu) noexcept {
   if (cpu < 0 || cpu >= CPU_SETSIZE) {
     return EINVAL;
@@ -123,7 +135,9 @@ int pin_current_thread(int cpu) noexcept {
   return pthread_setaffinity_np(pthread_self(), sizeof(set), &set);
 }
 
-int current_cpu() noexcept { return sched_getcpu(); }
+int current_cpu() noexcept {
+  return sched_getcpu();
+}
 
 int set_current_thread_nice(int nice) noexcept {
   // PRIO_PROCESS with a thread id sets that thread only (setpriority(2), NOTES).

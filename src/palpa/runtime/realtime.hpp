@@ -60,6 +60,10 @@ void make_current_thread_normal(bool unlock_memory);
 /// Pins the calling thread to `cpu`. Returns 0 or the errno. No allocation.
 [[nodiscard]] int pin_current_thread(int cpu) noexcept;
 
+/// Lets the calling thread run on `cpus` (e.g. allowed_cpus() from before a
+/// pin). Returns 0 or the errno. No allocation.
+[[nodiscard]] int set_current_thread_cpus(const std::vector<int>& cpus) noexcept;
+
 /// The core the calling thread runs on now (sched_getcpu), −1 if unknown.
 [[nodiscard]] int current_cpu() noexcept;
 
