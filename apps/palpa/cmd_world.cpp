@@ -117,14 +117,16 @@ void add_world(CLI::App& app, CommandList& commands) {
     std::signal(SIGINT, SIG_DFL);
     std::signal(SIGTERM, SIG_DFL);
     std::cout << fmt::format(
-        "world: {:.1f} s in {:.1f} s wall, {} missed periods; published {} joint states, "
+        "world: {:.1f} s in {:.1f} s wall, {} missed periods ({} ticks run by the standby thread); published "
+        "{} joint states, "
         "{} wrenches, {} handler poses, {} RF frames ({} boundaries skipped, {:.1f} ms per frame), {} "
         "dropped; "
         "received {} velocity, {} twist ({} bad), {} force commands; watchdog held the "
         "arm {} ticks{}\n",
-        r.simulated_s, r.wall_s, r.missed_periods, r.joint_states, r.wrenches, r.poses, r.rf_frames,
-        r.rf_skipped, r.rf_ms_per_frame, r.publish_dropped, r.velocity_commands, r.twist_commands,
-        r.bad_commands, r.force_commands, r.watchdog_ticks, r.interrupted ? ", interrupted" : "");
+        r.simulated_s, r.wall_s, r.missed_periods, r.standby_ticks, r.joint_states, r.wrenches, r.poses,
+        r.rf_frames, r.rf_skipped, r.rf_ms_per_frame, r.publish_dropped, r.velocity_commands,
+        r.twist_commands, r.bad_commands, r.force_commands, r.watchdog_ticks,
+        r.interrupted ? ", interrupted" : "");
     std::vector<hw::WriterStats> writers;
     station.writer_stats(writers);
     for (const hw::WriterStats& w : writers) {

@@ -145,13 +145,14 @@ def report_note(report, pattern):
 
 
 def world_summary(log):
-    m = re.search(r"world: ([0-9.]+) s in ([0-9.]+) s wall, (\d+) missed periods; published (\d+) joint states, "
+    m = re.search(r"world: ([0-9.]+) s in ([0-9.]+) s wall, (\d+) missed periods \((\d+) ticks run by the standby "
+                  r"thread\); published (\d+) joint states, "
                   r"(\d+) wrenches, (\d+) handler poses, (\d+) RF frames \((\d+) boundaries skipped, ([0-9.]+) ms per "
                   r"frame\), (\d+) dropped; received (\d+) velocity, (\d+) twist \((\d+) bad\), (\d+) force commands; "
                   r"watchdog held the arm (\d+) ticks", log)
     if not m:
         return None
-    keys = ["simulated_s", "wall_s", "missed", "joint_states", "wrenches", "poses", "rf_frames", "rf_skipped",
+    keys = ["simulated_s", "wall_s", "missed", "standby_ticks", "joint_states", "wrenches", "poses", "rf_frames", "rf_skipped",
             "rf_ms_per_frame", "dropped", "velocity", "twist", "bad", "force", "watchdog_ticks"]
     return {k: float(v) for k, v in zip(keys, m.groups())}
 

@@ -31,7 +31,8 @@ namespace {
 /// Records each tick; plain members (no atomics) but the in-flight check.
 class Recorder final : public palpa::runtime::TickBody {
 public:
-  explicit Recorder(long stop_after = -1, long throw_at = -1) : stop_after_(stop_after), throw_at_(throw_at) {}
+  explicit Recorder(long stop_after = -1, long throw_at = -1)
+      : stop_after_(stop_after), throw_at_(throw_at) {}
   bool tick(const PacedTick& t) override {
     if (in_flight_.fetch_add(1) != 0) {
       ++overlaps;
@@ -86,7 +87,7 @@ void hold_40ms(int /*sig*/) {
 /// in, while that primary sleeps to tick 201, a third thread holds it for
 /// 40 ms.
 void run_with_held_primary(PacedTicker& ticker, Recorder& r) {
-  struct sigaction sa{};
+  struct sigaction sa {};
   sa.sa_handler = hold_40ms;
   sigemptyset(&sa.sa_mask);
   ASSERT_EQ(sigaction(SIGUSR1, &sa, nullptr), 0);

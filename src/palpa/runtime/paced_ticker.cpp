@@ -1,9 +1,9 @@
 #include "palpa/runtime/paced_ticker.hpp"
-#include "palpa/util/require.hpp"
 
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <stdexcept>
 #include <thread>
 
 #include <fmt/format.h>
@@ -29,18 +29,22 @@ PacedTicker::TimePoint PacedTicker::due(long k) const noexcept {
 }
 
 void PacedTicker::prepare() {
-  const ParamCheck require("realtime");
-  require(!p_.standby || p_.standby_delay_s < period_.count(), "standby_delay_s", p_.standby_delay_s,
-          fmt::format("under the paced loop's period, {} s", period_.count()));
+  if (p_.enabled && p_.standby && !(p_.standby_delay_s < period_.count())) {
+    throw std::invalid_argument(fmt::format("realtime.standby_delay_s = {}: expected under the paced loop's "
+                                            "period, {} s",
+                                            p_.standby_delay_s, period_.count()));
+  }
   prepared_ = true;
   primary_cpu_ = current_cpu();
   standby_cpu_ = -1;
-  const std::vector<int> cpus = allowed_cpus();
-  primary_cpus_ = cpus;
-  int rc = 0;
+  no_standby_.clear();
   if (!p_.enabled || !p_.standby) {
-    no_standby_ = "off (realtime.standby)";
-  } else if (cpus.size() < 2 || primary_cpu_ < 0) {
+    return; // "off": no allocation (a loop without real time needs none here)
+  }
+  primary_cpus_ = allowed_cpus();
+  const std::vector<int>& cpus = primary_cpus_;
+  int rc = 0;
+  if (cpus.size() < 2 || primary_cpu_ < 0) {
     no_standby_ =
         fmt::format("none: the process may use {} core{}", cpus.size(), cpus.size() == 1 ? "" : "s");
   } else if ((rc = pin_current_thread(primary_cpu_)) != 0) {
@@ -154,10 +158,12 @@ void PacedTicker::run_one(long k, TimePoint started, Role role) noexcept {
 
 std::string PacedTicker::describe() const {
   if (standby_cpu_ < 0) {
-    return fmt::format("standby thread {}", no_standby_);
+    return no_standby_.empty()
+               ? std::string("standby thread off (realtime.enabled or realtime.standby false)")
+               : "standby thread " + no_standby_;
   }
   return fmt::format("standby thread on CPU {} (the primary on CPU {}): it runs a tick the primary has not "
-                     "started {:.0f} us after it was due",
+                     "started {:.0f} µs after it was due",
                      standby_cpu_, primary_cpu_, 1e6 * p_.standby_delay_s);
 }
 

@@ -39,6 +39,7 @@
 #include <chrono>
 #include <exception>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "palpa/runtime/realtime.hpp"
@@ -69,6 +70,22 @@ protected:
   TickBody& operator=(TickBody&&) = default;
   ~TickBody() = default;
 };
+
+/// A TickBody from a callable `bool(const PacedTick&)`.
+template <class F>
+class TickFunction final : public TickBody {
+public:
+  explicit TickFunction(F f) : f_(std::move(f)) {}
+  bool tick(const PacedTick& t) override { return f_(t); }
+
+private:
+  F f_;
+};
+
+template <class F>
+[[nodiscard]] TickFunction<F> tick_body(F f) {
+  return TickFunction<F>(std::move(f));
+}
 
 class PacedTicker final {
 public:

@@ -1,4 +1,5 @@
 #include "palpa/runtime/world_station.hpp"
+#include "palpa/runtime/paced_ticker.hpp"
 
 #include <algorithm>
 #include <array>
@@ -264,11 +265,20 @@ WorldStationResult WorldStation::run(double duration_s, const std::atomic<bool>*
                                      std::ostream* progress) {
   WorldStationResult r;
   world_->set_rf_nice(cfg_.world.rf_nice); // paced: the world's RF below the product's stages (WorldSetup)
+  // The physics loop is paced always; SCHED_FIFO and the standby thread
+  // only when the station is real time (paced_ticker.hpp).
+  RealtimeParams rt = cfg_.product.realtime;
+  rt.enabled = rt.enabled && p_.realtime;
+  PacedTicker ticker(dt_, rt);
   if (p_.realtime) {
     r.realtime = make_current_thread_realtime(cfg_.product.realtime);
-    if (progress != nullptr) {
-      *progress << "world: " << r.realtime.describe() << '\n' << std::flush;
+  }
+  ticker.prepare();
+  if (progress != nullptr) {
+    if (p_.realtime) {
+      *progress << "world: " << r.realtime.describe() << '\n';
     }
+    *progress << "world: " << ticker.describe() << '\n' << std::flush;
   }
   const long ticks = static_cast<long>(std::floor(duration_s / dt_ + 1e-9));
   const auto wall0 = WallClock::now();
@@ -283,27 +293,16 @@ WorldStationResult WorldStation::run(double duration_s, const std::atomic<bool>*
                              1e-9 * static_cast<double>(stamp0_ns_) + world_->clock0())
               << std::flush;
   }
-  long late_periods = 0;
   double next_progress = 0.0;
   const bool rf = rf_server_ != nullptr;
-  for (long k = 0; k < ticks; ++k) {
+  auto body = tick_body([&](const PacedTick& pt) noexcept {
     if (stop != nullptr && stop->load(std::memory_order_relaxed)) {
       r.interrupted = true;
-      break;
+      return false;
     }
+    const long k = pt.tick;
     const double clock = static_cast<double>(k) * dt_;
-    const auto due =
-        wall0 + std::chrono::duration_cast<WallClock::duration>(std::chrono::duration<double>(clock));
-    const auto now = WallClock::now();
-    long late = 0;
-    if (now < due) {
-      std::this_thread::sleep_until(due);
-    } else {
-      late = static_cast<long>(std::chrono::duration<double>(now - due).count() / dt_);
-    }
-    r.missed_periods += std::max(0L, late - late_periods);
-    late_periods = late;
-
+    r.missed_periods += pt.missed_periods;
     commands_in(clock, r);
     world_->inject(clock - world_->clock0());
     (void)world_->advance(clock, true);
@@ -328,7 +327,10 @@ WorldStationResult WorldStation::run(double duration_s, const std::atomic<bool>*
                       std::min<std::streamsize>(n, static_cast<std::streamsize>(line.size()) - 1));
       progress->flush();
     }
-  }
+    return true;
+  });
+  ticker.run(wall0, ticks, true, body);
+  r.standby_ticks = ticker.standby_ticks();
   if (world_->rf_pending()) {
     world_->rf_collect();
   }

@@ -83,6 +83,7 @@ struct WorldStationParams {
 struct WorldStationResult {
   long ticks = 0;
   long missed_periods = 0; ///< periods the physics thread started late by a period or more
+  long standby_ticks = 0;  ///< ticks its standby thread ran (paced_ticker.hpp)
   long watchdog_ticks = 0; ///< ticks the arm's command watchdog held it
   std::uint64_t velocity_commands = 0, twist_commands = 0, bad_commands = 0, force_commands = 0;
   std::uint64_t joint_states = 0, wrenches = 0, poses = 0; ///< published
