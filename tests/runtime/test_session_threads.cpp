@@ -8,6 +8,7 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "palpa/runtime/session.hpp"
 
@@ -46,5 +47,31 @@ TEST(SessionThreads, ShortRunWithBothImagingWorkers) {
     ASSERT_TRUE(fs::exists(dir / f)) << f;
     EXPECT_GT(fs::file_size(dir / f), 100u) << f;
   }
+  fs::remove_all(dir);
+}
+
+// The same session paced in real time with the standby control thread
+// (runtime/paced_ticker.hpp) taking ticks: its delay at 20 µs, so the two
+// threads hand the product's ticks (devices, loop, observers, recorder,
+// imaging hand-over) back and forth many times; under ThreadSanitizer that
+// checks every state a tick touches is handed over in order.
+TEST(SessionThreads, PacedRunWithTheStandbyTakingTicks) {
+  const fs::path dir = fs::temp_directory_path() / ("palpa-session-standby-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  runtime::SessionOptions opts;
+  opts.duration_s = 1.5;
+  opts.figures = false;
+  opts.realtime = true;
+  opts.out_dir = dir;
+  const runtime::SessionResult r = runtime::run_session(
+      runtime::load_session_config(PALPA_SOURCE_DIR "/scenarios/paper.yaml",
+                                   {{"realtime.standby_delay_s", "0.00002"}, {"realtime.lock_memory", "false"}}),
+      opts);
+  EXPECT_FALSE(r.interrupted);
+  EXPECT_NEAR(r.simulated_s, 1.5, 1e-3);
+  std::ifstream f(dir / "summary.json");
+  ASSERT_TRUE(f) << "no summary.json";
+  const auto summary = nlohmann::json::parse(f);
+  EXPECT_GT(summary.at("tick_timing_us").at("standby_ticks").get<long>(), 0) << "the standby never took a tick";
   fs::remove_all(dir);
 }

@@ -123,6 +123,12 @@ void PacedTicker::loop(Role role) noexcept {
       return;
     }
     std::this_thread::sleep_until(due(k) + delay);
+    // The tick waited for already ran (the usual case for the standby): go
+    // on without the flag, which a thread must hold only to run a tick (a
+    // core held while it holds the flag would hold the other thread too).
+    if (next_.load(std::memory_order_acquire) != k) {
+      continue;
+    }
     if (busy_.exchange(true, std::memory_order_acquire)) {
       std::this_thread::sleep_for(kBusyRetry); // the other thread is in a tick
       continue;

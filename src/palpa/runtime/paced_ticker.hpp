@@ -1,7 +1,7 @@
 #pragma once
 /// @file
 /// The paced 1 kHz loop of a control or physics thread, with a standby
-/// thread on another core (DESIGN.md "Threads").
+/// thread on another core (README "Real-time scheduling").
 ///
 /// Tick k is due at t0 + k·period. The calling thread (the primary) sleeps
 /// to each tick's due time and runs it. A tick that starts a period or more
