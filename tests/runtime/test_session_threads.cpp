@@ -63,15 +63,17 @@ TEST(SessionThreads, PacedRunWithTheStandbyTakingTicks) {
   opts.figures = false;
   opts.realtime = true;
   opts.out_dir = dir;
-  const runtime::SessionResult r = runtime::run_session(
-      runtime::load_session_config(PALPA_SOURCE_DIR "/scenarios/paper.yaml",
-                                   {{"realtime.standby_delay_s", "0.00002"}, {"realtime.lock_memory", "false"}}),
-      opts);
+  const runtime::SessionResult r =
+      runtime::run_session(runtime::load_session_config(
+                               PALPA_SOURCE_DIR "/scenarios/paper.yaml",
+                               {{"realtime.standby_delay_s", "0.00002"}, {"realtime.lock_memory", "false"}}),
+                           opts);
   EXPECT_FALSE(r.interrupted);
   EXPECT_NEAR(r.simulated_s, 1.5, 1e-3);
   std::ifstream f(dir / "summary.json");
   ASSERT_TRUE(f) << "no summary.json";
   const auto summary = nlohmann::json::parse(f);
-  EXPECT_GT(summary.at("tick_timing_us").at("standby_ticks").get<long>(), 0) << "the standby never took a tick";
+  EXPECT_GT(summary.at("tick_timing_us").at("standby_ticks").get<long>(), 0)
+      << "the standby never took a tick";
   fs::remove_all(dir);
 }

@@ -106,13 +106,14 @@ async function cleanup() {
     while (server.exitCode === null && server.signalCode === null && Date.now() - t0 < 5000) await sleep(50);
     if (server.exitCode === null && server.signalCode === null) server.kill('SIGKILL');
   }
-  if (failed && outDir) printRunReport(outDir);
+  if (outDir) printRunReport(outDir, failed);
   for (const d of [userDir, process.env.PALPA_E2E_KEEP ? null : outDir]) if (d) rmSync(d, { recursive: true, force: true });
 }
 
-// After a failure: what the session's own report.md (written when palpa
-// ends on SIGINT) says about its faults and timing, before the folder goes.
-function printRunReport(dir) {
+// What the session's own report.md (written when palpa ends on SIGINT) says
+// about its timing (the missed periods, the ticks its standby thread ran)
+// and, after a failure, its faults, before the folder goes.
+function printRunReport(dir, failed) {
   const path = join(dir, 'report.md');
   if (!existsSync(path)) {
     console.error(`no ${path}: palpa did not write its report`);
@@ -120,12 +121,12 @@ function printRunReport(dir) {
   }
   const report = readFileSync(path, 'utf8').split('\n');
   const faults = report.findIndex((l) => l.startsWith('## Faults'));
-  const lines = report.filter((l) => /Control ticks|control periods missed|modulus stage:|RF frames/.test(l));
-  if (faults >= 0) {
+  const lines = report.filter((l) => /Control ticks|control periods missed|Missed control periods|modulus stage:|RF frames/.test(l));
+  if (failed && faults >= 0) {
     const end = report.findIndex((l, i) => i > faults && l.startsWith('## '));
     lines.push(...report.slice(faults, end < 0 ? undefined : end).filter((l) => l.trim()));
   }
-  console.error(`the session's report.md:\n  ${lines.join('\n  ')}`);
+  (failed ? console.error : console.log)(`the session's report.md:\n  ${lines.join('\n  ')}`);
 }
 for (const sig of ['SIGINT', 'SIGTERM']) process.on(sig, async () => {
   await cleanup();
@@ -219,7 +220,7 @@ async function main() {
   let fadedSeen = 0;
   const unwatchSafety = useMock ? () => {} : watch('no SafeStop and no haptic_lost before Stop', (t) => {
     if (t.degraded === 'haptics_faded') fadedSeen++;
-    return t.mode === 'safe_stop' ? `SafeStop, fault "${t.fault}"${t.fault === 'overrun' ? ' (missed control periods: the supervisor\'s overrun policy at idle)' : ''}`
+    return t.mode === 'safe_stop' ? `SafeStop, fault "${t.fault}"${t.fault === 'overrun' ? ' (control periods missed in a row in contact or moving; report.md splits them by cause)' : ''}`
       : t.degraded === 'haptic_lost' ? 'degraded "haptic_lost" (the handler stream fell silent for longer than the watchdog)' : null;
   });
 
