@@ -59,16 +59,15 @@ struct PacedTick {
 /// What a paced loop runs each tick.
 class TickBody {
 public:
+  TickBody() = default;
+  TickBody(const TickBody&) = delete;
+  TickBody& operator=(const TickBody&) = delete;
+  TickBody(TickBody&&) = delete;
+  TickBody& operator=(TickBody&&) = delete;
+  virtual ~TickBody() = default;
+
   /// Runs tick `t.tick`. False: stop after it (no further tick runs).
   virtual bool tick(const PacedTick& t) = 0;
-
-protected:
-  TickBody() = default;
-  TickBody(const TickBody&) = default;
-  TickBody& operator=(const TickBody&) = default;
-  TickBody(TickBody&&) = default;
-  TickBody& operator=(TickBody&&) = default;
-  ~TickBody() = default;
 };
 
 /// A TickBody from a callable `bool(const PacedTick&)`.

@@ -190,7 +190,7 @@ public:
   ProductTimeline& operator=(const ProductTimeline&) = delete;
   ProductTimeline(ProductTimeline&&) = delete;
   ProductTimeline& operator=(ProductTimeline&&) = delete;
-  ~ProductTimeline() = default;
+  ~ProductTimeline() override = default;
 
   /// Runs the timeline: paced, on this thread and the ticker's standby
   /// (paced_ticker.hpp); lock-step, on this thread.
