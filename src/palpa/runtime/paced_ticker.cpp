@@ -90,9 +90,9 @@ void PacedTicker::run(TimePoint t0, long ticks, bool paced, TickBody& body) {
   if (standby_cpu_ >= 0) {
     // Inherits the primary's scheduling policy and priority (PTHREAD_INHERIT_SCHED).
     standby = std::thread([this] {
-      if (pin_current_thread(standby_cpu_) == 0) {
-        loop(Role::standby);
-      }
+      // Unpinned, where refused: still a second thread (the report says so).
+      standby_pin_errno_.store(pin_current_thread(standby_cpu_), std::memory_order_relaxed);
+      loop(Role::standby);
     });
   }
   loop(Role::primary);
@@ -168,9 +168,14 @@ std::string PacedTicker::describe() const {
                ? std::string("standby thread off (realtime.enabled or realtime.standby false)")
                : "standby thread " + no_standby_;
   }
-  return fmt::format("standby thread on CPU {} (the primary on CPU {}): it runs a tick the primary has not "
+  const int pin = standby_pin_errno_.load(std::memory_order_relaxed);
+  return fmt::format("standby thread on CPU {}{} (the primary on CPU {}): it runs a tick the primary has not "
                      "started {:.0f} µs after it was due",
-                     standby_cpu_, primary_cpu_, 1e6 * p_.standby_delay_s);
+                     standby_cpu_,
+                     pin == 0 ? std::string()
+                              : fmt::format(" (pinning it was refused: {}; it ran unpinned)",
+                                            std::strerror(pin)), // NOLINT(concurrency-mt-unsafe): report time
+                     primary_cpu_, 1e6 * p_.standby_delay_s);
 }
 
 } // namespace palpa::runtime

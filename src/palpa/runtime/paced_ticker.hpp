@@ -134,6 +134,7 @@ private:
   long standby_ticks_ = 0;   ///< under busy_
   std::exception_ptr error_; ///< under busy_
   int primary_cpu_ = -1, standby_cpu_ = -1;
+  std::atomic<int> standby_pin_errno_{0}; ///< the standby's pinning (0: pinned)
   bool prepared_ = false;
   std::vector<int> primary_cpus_; ///< the primary's cores before prepare() pinned it
   std::string no_standby_;        ///< why there is none
