@@ -245,7 +245,7 @@ private:
   std::size_t next_snapshot_ = 0;
   double next_frame_clock_ = std::numeric_limits<double>::infinity();
   std::uint64_t last_frame_id_ = 0;
-  long tick_ = 0, stalled_ticks_ = 0, late_periods_ = 0, missed_periods_ = 0, frames_taken_ = 0;
+  long tick_ = 0, stalled_ticks_ = 0, missed_periods_ = 0, frames_taken_ = 0;
   bool interrupted_ = false;
   double last_progress_ = -1e9; // a first line at t = 0
   std::chrono::steady_clock::time_point wall0_{};
