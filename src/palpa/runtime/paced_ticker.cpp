@@ -1,7 +1,6 @@
 #include "palpa/runtime/paced_ticker.hpp"
 
 #include <algorithm>
-#include <cerrno>
 #include <cstring>
 #include <stdexcept>
 #include <thread>

@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <ostream>
 #include <stdexcept>
-#include <thread>
 
 #include <fmt/format.h>
 
